@@ -144,6 +144,19 @@ def plain_curves(sigma_px: float, magnitude_limit: float, magnitude_sigma: float
                              jnp.full(2 * k, float(magnitude_sigma)), jnp.zeros(2 * k))
 
 
+def named_curves(name: str) -> ObservationCurves:
+    """Curves by source, for configs: ``"analytic"`` (``analytic_curves()``, the default) or
+    ``"image"`` (measured on rendered STAR-1000 frames, computed once per process:
+    ``startrack_jax.sensor.curves.default_image_curves()``)."""
+    if name == "analytic":
+        return _default_curves()
+    if name == "image":
+        from .sensor.curves import default_image_curves
+
+        return default_image_curves()
+    raise ValueError(f"unknown curve source {name!r}; known: 'analytic', 'image'")
+
+
 @dataclass(frozen=True)
 class FalseStars:
     """False stars (spikes, §4.4.2): Poisson(``rate``) per scene, at most ``max_count``, uniform in

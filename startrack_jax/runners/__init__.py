@@ -1,6 +1,6 @@
 """Experiment runners, by config ``kind``: parameter dataclass and function(params, seed)."""
 
-from . import bound, catalogue, photometry, starid
+from . import bound, catalogue, montecarlo, photometry, sensor, sensor_processing, starid
 
 RUNNERS = {
     "passband_curves": (photometry.PassbandCurves, photometry.run_passband_curves),
@@ -18,7 +18,12 @@ RUNNERS = {
     "colour_colour": (catalogue.ColourColour, catalogue.run_colour_colour),
     "observation_model": (catalogue.ObservationModel, catalogue.run_observation_model),
     "kernel_metrics": (starid.KernelMetrics, starid.run_kernel_metrics),
-    "pyramid_monte_carlo": tuple(  # §5.4, Tables 5.3-5.9 (imported here: entry-only edit)
-        getattr(__import__("startrack_jax.runners.montecarlo", fromlist=["_"]), name)
-        for name in ("PyramidMonteCarlo", "run_pyramid_monte_carlo")),
+    "pyramid_monte_carlo": (montecarlo.PyramidMonteCarlo, montecarlo.run_pyramid_monte_carlo),
+    "column_bias_figure": (sensor_processing.ColumnBiasFigure,
+                           sensor_processing.run_column_bias_figure),
+    "column_bias_sweep": (sensor_processing.ColumnBiasSweep,
+                          sensor_processing.run_column_bias_sweep),
+    "observation_model_from_images": (sensor.ImageObservationModel,
+                                      sensor.run_image_observation_model),
+    "night_test": (sensor.NightTest, sensor.run_night_test),
 }

@@ -19,7 +19,8 @@ Algorithm (n = number of valid observed stars; i, j, k, r index the observed lis
    (Eq. 5.1: sign of b_i·(b_j × b_k) equal to that of r_I·(r_J × r_K)) drops mirror triangles
    here too. Without it (v01 / original Pyramid), mirror triangles are purged only when n = 3 or
    when more than one candidate triangle is left; a unique candidate with n ≥ 4 is accepted
-   unchecked.
+   unchecked. A triad collinear to rounding (|triple product| < ``COLLINEAR``) has no
+   handedness: the mirror test keeps no triangle for it (degenerate geometry → defined result).
 5. The triad is unique if exactly one candidate triangle is left. n = 3: unique → the scene is
    ``IDENTIFIED``; none → ``NO_MATCH``; several → ``AMBIGUOUS`` (§5.2.1). n ≥ 4: a kernel with
    none or several triangles is rejected (several: an *ambiguous kernel*), and the next is tried.
@@ -62,6 +63,9 @@ from .kvector import kvector_query
 from .pairs import PairDatabase
 
 ARCSEC = math.pi / (180 * 3600)
+# |triple product| below which a triad counts as collinear (no handedness). A real triad at
+# ≥ 1° separations with 1″ of centroid noise has |b_i·(b_j × b_k)| ≳ 1e-9; rounding gives 1e-16.
+COLLINEAR = 1e-12
 
 
 class Status(IntEnum):
@@ -168,6 +172,13 @@ def _sequence(kind: str, n: int) -> np.ndarray:
     return seq
 
 
+def handedness(triple):
+    """Sign of a triple product b_i·(b_j × b_k) (Eq. 5.1), 0 where |·| < ``COLLINEAR``: such a
+    triad is collinear to rounding, its sign an accident of the arithmetic (it differs between
+    numpy's and XLA's order of operations), so neither implementation trusts it."""
+    return np.where(np.abs(triple) < COLLINEAR, 0.0, np.sign(triple))
+
+
 def _passes(obs: np.ndarray, cat: np.ndarray, tol: float | None) -> np.ndarray:
     """Open-interval filter |obs − cat| < tol, NaN passing; broadcast."""
     if tol is None:
@@ -264,14 +275,15 @@ class _Scene:
         return tri[ok]
 
     def purge_mirrors(self, tri: np.ndarray, obs: tuple[int, int, int]) -> np.ndarray:
-        """Drop mirror triangles (Eq. 5.1)."""
+        """Drop mirror triangles (Eq. 5.1); a triad collinear to ``COLLINEAR`` has no
+        handedness and keeps none."""
         if len(tri) == 0:
             return tri
         b = self.v[list(obs)]
-        s_obs = np.sign(b[0] @ np.cross(b[1], b[2]))
+        s_obs = handedness(b[0] @ np.cross(b[1], b[2]))
         r = self.db.vectors[tri]  # (T, 3, 3)
-        s_cat = np.sign(np.einsum("ti,ti->t", r[:, 0], np.cross(r[:, 1], r[:, 2])))
-        return tri[s_cat == s_obs]
+        s_cat = handedness(np.einsum("ti,ti->t", r[:, 0], np.cross(r[:, 1], r[:, 2])))
+        return tri[(s_cat == s_obs) & (s_cat != 0)]
 
     def star_candidates(self, r: int, obs: tuple[int, int, int],
                         cat: tuple[int, int, int]) -> np.ndarray:

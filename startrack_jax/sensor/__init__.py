@@ -1,0 +1,39 @@
+"""Pixel-level image simulation and processing for star trackers (thesis §3.6, §4.4, ch. 6,
+app. B.2).
+
+Rendering (``camera``, ``render``): a ``Camera`` (the §4.4 STAR-1000 ``star1000_camera``, the
+§3.6 Foveon ``foveon_camera``), its fixed pattern ``SensorState`` (``sensor_state``), a
+``StarField`` working catalogue, ``render`` (noisy ADU frames + truth), ``expected_image``
+(noiseless, differentiable). ``curves``: Figs 4.6–4.9 measured on rendered frames, as
+``observe.ObservationCurves``. ``night_test``: the §3.6 Cygnus test, Tables 3.3–3.4.
+Processing (``processing``, ``segmentation``): column bias, background, extraction, centroids.
+"""
+
+from .camera import Camera as Camera
+from .camera import SensorState as SensorState
+from .camera import foveon_camera as foveon_camera
+from .camera import ideal_state as ideal_state
+from .camera import sensor_state as sensor_state
+from .camera import star1000_camera as star1000_camera
+from .curves import CurveSimulation as CurveSimulation
+from .curves import ImageCurves as ImageCurves
+from .curves import default_image_curves as default_image_curves
+from .curves import image_curves as image_curves
+from .night_test import NightTestResult as NightTestResult
+from .night_test import night_test as night_test
+from .night_test import pointing_attitude as pointing_attitude
+from .processing import correct_column_bias as correct_column_bias
+from .processing import estimate_background as estimate_background
+from .processing import extract_stars as extract_stars
+from .processing import window_centroid as window_centroid
+from .render import Frame as Frame
+from .render import RenderTruth as RenderTruth
+from .render import StarField as StarField
+from .render import digitise as digitise
+from .render import expected_image as expected_image
+from .render import expected_image_pixels as expected_image_pixels
+from .render import project as project
+from .render import render as render
+from .render import render_pixels as render_pixels
+from .render import sample_electrons as sample_electrons
+from .render import star_electrons as star_electrons

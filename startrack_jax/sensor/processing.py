@@ -1,0 +1,529 @@
+"""Star-tracker image processing: column/row bias, background, extraction, centroids, the CRB.
+
+Thesis sections implemented (Fialho 2017):
+
+- ``correct_column_bias``: §6.2 column-bias estimate from ``N_sample`` pixels per column with the
+  ``N_reject`` brightest rejected, then (§3.6.3) the same for rows;
+- ``estimate_background``: §3.6.3 background from a 32 × 34 grid of samples less the 64
+  brightest, threshold μ_bkg + 5 σ_bkg;
+- ``extract_stars``: §3.6.3 8-connected clusters of lit pixels with 3 ≤ n ≤ 200, centre-of-mass
+  centroids (Eq. 3.3–3.7) and observed magnitudes (Eq. 3.8), padded to ``max_stars``;
+- ``window_centroid``: §4.4 centre of mass over a fixed 3 × 3 (or ``size``) window;
+- ``pixelated_centroid_fisher`` / ``pixelated_centroid_crb``: Cramér–Rao bound for the centroid
+  of a pixelated Gaussian PSF under shot noise (not in the thesis; its §7.2.9 bound is the
+  diffraction limit, ``bound.centroid_fisher``).
+
+Conventions: images are ``(rows, cols)`` arrays in ADU (any real dtype; computed in float64),
+or ``(B, rows, cols)`` batches. Pixel ``(i, j)`` (row i, column j) has its centre at
+``x = j, y = i``, so a pixel spans ``[j - 1/2, j + 1/2]`` (the convention of
+``scipy.ndimage.center_of_mass`` and of ``sep``). All kernels jit-compile with fixed shapes;
+capacities are explicit and every truncation sets an overflow flag.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax.scipy.special import erf
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
+
+from .segmentation import compact_indices, lit_pixel_components
+
+__all__ = [
+    "Background", "BiasCorrection", "Stars", "WindowCentroids", "pixelated_centroid_crb",
+    "pixelated_centroid_fisher",
+    "correct_column_bias", "estimate_background", "extract_stars", "line_bias",
+    "sample_positions", "trimmed_mean", "window_centroid",
+]
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _as_image(image: ArrayLike, name: str = "image") -> Array:
+    """float64 array of shape (h, w) or (B, h, w); ValueError otherwise."""
+    a = jnp.asarray(image)
+    if a.ndim not in (2, 3):
+        raise ValueError(f"{name} must be (rows, cols) or (B, rows, cols), got shape {a.shape}")
+    if a.size == 0:
+        raise ValueError(f"{name} is empty: shape {a.shape}")
+    if not (jnp.issubdtype(a.dtype, jnp.floating) or jnp.issubdtype(a.dtype, jnp.integer)
+            or a.dtype == bool):
+        raise ValueError(f"{name} must be real-valued, got dtype {a.dtype}")
+    return a.astype(jnp.float64)
+
+
+def sample_positions(length: int, n_sample: int) -> tuple[int, ...]:
+    """``n_sample`` regularly spaced indices covering ``range(length)``: ⌊(k + ½)·length/n⌋.
+
+    The thesis (§6.2, §3.6.3) samples "at regular intervals" / "with uniform spacing, covering the
+    whole image" without the exact offsets; centring each sample in its interval is our choice.
+    """
+    if not 1 <= n_sample <= length:
+        raise ValueError(f"need 1 <= n_sample <= {length} (line length), got {n_sample}")
+    return tuple(int((k + 0.5) * length / n_sample) for k in range(n_sample))
+
+
+# --------------------------------------------------------------------------- §6.2 bias
+
+
+def _check_bias_args(n_along: int, n_sample: int, n_reject: int) -> None:
+    if n_reject < 0:
+        raise ValueError(f"n_reject must be >= 0, got {n_reject}")
+    if n_reject >= n_sample:
+        raise ValueError(f"n_reject ({n_reject}) must be < n_sample ({n_sample}) (§6.2)")
+    sample_positions(n_along, n_sample)  # range check
+
+
+def line_bias(image: Float[Array, "... rows cols"], n_sample: int, n_reject: int,
+              axis: int = -2) -> Float[Array, "... n"]:
+    """§6.2 bias estimate of every column (``axis=-2``, sampling along rows) or row (``axis=-1``).
+
+    For each column, ``n_sample`` pixels at regular intervals along the column
+    (``sample_positions``) are sorted, the ``n_reject`` brightest dropped, and the mean of the
+    remaining ``n_sample - n_reject`` is the column's bias [ADU].
+
+    Returns:
+        ``(..., cols)`` column biases for ``axis=-2``, ``(..., rows)`` row biases for ``axis=-1``.
+    """
+    image = _as_image(image)
+    axis = axis % image.ndim
+    if axis not in (image.ndim - 2, image.ndim - 1):
+        raise ValueError(f"axis must be -2 (columns) or -1 (rows), got {axis}")
+    _check_bias_args(image.shape[axis], n_sample, n_reject)
+    return _line_bias(image, n_sample, n_reject, axis)
+
+
+@functools.partial(jax.jit, static_argnums=(1, 2, 3))
+def _line_bias(image: Array, n_sample: int, n_reject: int, axis: int) -> Array:
+    idx = jnp.asarray(sample_positions(image.shape[axis], n_sample))
+    return trimmed_mean(jnp.take(image, idx, axis=axis), n_reject, axis)
+
+
+def trimmed_mean(sample: Float[Array, "..."], n_reject: int, axis: int = -1
+                 ) -> Float[Array, "..."]:
+    """Mean along ``axis`` of ``sample`` without its ``n_reject`` largest entries (static).
+
+    For few rejections (≤ 16) the largest entries are removed one at a time (max, mask), which
+    on XLA's CPU backend is 4× faster than sorting 136 values per column; otherwise it sorts.
+    """
+    n = sample.shape[axis]
+    s = jnp.moveaxis(sample, axis, -1)
+    if n_reject > 16:
+        return jnp.mean(jnp.sort(s, axis=-1)[..., : n - n_reject], axis=-1)
+    total = jnp.sum(s, axis=-1)
+    removed = jnp.zeros_like(total)
+    pos = jnp.arange(n)
+    for _ in range(n_reject):
+        k = jnp.argmax(s, axis=-1)
+        removed = removed + jnp.max(s, axis=-1)
+        s = jnp.where(pos == k[..., None], -jnp.inf, s)
+    return (total - removed) / (n - n_reject)
+
+
+class BiasCorrection(NamedTuple):
+    """``correct_column_bias(..., return_bias=True)``: the corrected image [ADU], the column
+    biases ``(..., cols)`` and the row biases ``(..., rows)`` (zeros without the row pass)."""
+
+    image: Float[Array, "... rows cols"]
+    column_bias: Float[Array, "... cols"]
+    row_bias: Float[Array, "... rows"]
+
+
+def correct_column_bias(
+    image: Float[ArrayLike, "... rows cols"], n_sample: int = 136, n_reject: int = 8, *,
+    rows: bool = True, return_bias: bool = False,
+) -> Float[Array, "... rows cols"] | BiasCorrection:
+    """Remove column bias (§6.2) and then row bias (§3.6.3) estimated from the image itself.
+
+    Column pass (§6.2): for each column j, ``n_sample`` pixels sampled at regular intervals along
+    the column, the ``n_reject`` brightest rejected (hot pixels, stars), the mean of the rest
+    subtracted from the whole column. Row pass (§3.6.3, "removes row bias on the resulting image
+    using the same method"): the same along each row of the column-corrected image, with the
+    same ``n_sample`` and ``n_reject``.
+
+    As in the thesis, the estimate is subtracted as is, so the corrected background sits near
+    zero (slightly above: dropping the brightest samples biases the estimate low); subtract the
+    background (``estimate_background``) before photometry, as ``extract_stars`` does.
+
+    Args:
+        image: ``(rows, cols)`` or ``(B, rows, cols)`` raw frame(s) [ADU].
+        n_sample: samples per column (and per row); ``1 <= n_sample <= rows`` (and ``cols``).
+            The thesis used 136 on a 1024 × 1024 frame (§6.3).
+        n_reject: brightest samples dropped, ``0 <= n_reject < n_sample``; thesis: 8.
+        rows: also run the row pass (the §3.6.3 pipeline); ``False`` = §6.2 alone.
+        return_bias: also return the estimated biases.
+
+    Returns:
+        The corrected image (float64, same shape), or a ``BiasCorrection`` if ``return_bias``.
+
+    Raises:
+        ValueError: wrong ndim, empty image, ``n_reject >= n_sample``, ``n_reject < 0`` or
+            ``n_sample`` outside ``[1, line length]``.
+    """
+    image = _as_image(image)
+    _check_bias_args(image.shape[-2], n_sample, n_reject)
+    if rows:
+        _check_bias_args(image.shape[-1], n_sample, n_reject)
+    out, col, row = _correct(image, n_sample, n_reject, rows)
+    return BiasCorrection(out, col, row) if return_bias else out
+
+
+@functools.partial(jax.jit, static_argnums=(1, 2, 3))
+def _correct(image: Array, n_sample: int, n_reject: int, rows: bool):
+    col = _line_bias(image, n_sample, n_reject, image.ndim - 2)
+    out = image - col[..., None, :]
+    if rows:
+        row = _line_bias(out, n_sample, n_reject, image.ndim - 1)
+        out = out - row[..., :, None]
+    else:
+        row = jnp.zeros(image.shape[:-1])
+    return out, col, row
+
+
+# --------------------------------------------------------------------------- §3.6.3 background
+
+
+class Background(NamedTuple):
+    """Background statistics of a frame (§3.6.3), each a scalar (or ``(B,)``) in ADU:
+    ``mean`` μ_bkg, ``std`` σ_bkg and ``threshold`` μ_bkg + k σ_bkg."""
+
+    mean: Float[Array, "..."]
+    std: Float[Array, "..."]
+    threshold: Float[Array, "..."]
+
+
+def estimate_background(image: Float[ArrayLike, "... rows cols"],
+                        grid: tuple[int, int] = (32, 34), n_drop: int = 64,
+                        k_sigma: float | ArrayLike = 5.0) -> Background:
+    """§3.6.3 background level, noise and detection threshold from a sparse grid of samples.
+
+    ``grid = (n_r, n_c)`` samples on uniformly spaced rows × columns (``sample_positions``) —
+    32 × 34 = 1088 in the thesis — the ``n_drop`` brightest removed (hot or lit pixels; 64 in
+    the thesis, leaving 1024), and the mean μ and sample standard deviation σ (ddof = 1; the
+    thesis does not say) of the rest give the threshold μ + kσ (k = 5 in the thesis).
+
+    Note: dropping the brightest 64/1088 = 5.9 % of pure Gaussian noise truncates it at
+    +1.57 σ, so σ_bkg ≈ 0.89 σ_noise and μ_bkg ≈ μ − 0.12 σ_noise (truncated-normal moments):
+    the "5σ" threshold is about 4.3 σ of the true noise above its mean. This is the thesis'
+    estimator as described, kept as is.
+
+    Args:
+        image: ``(rows, cols)`` or ``(B, rows, cols)`` [ADU].
+        grid: samples per column and per row, each within the image size.
+        n_drop: brightest samples dropped, ``0 <= n_drop <= n_r·n_c - 2``.
+        k_sigma: threshold in units of σ_bkg (may be traced).
+
+    Raises:
+        ValueError: wrong ndim, empty image, a grid larger than the image, bad ``n_drop``.
+    """
+    image = _as_image(image)
+    n_r, n_c = (int(g) for g in grid)
+    if not (1 <= n_r <= image.shape[-2] and 1 <= n_c <= image.shape[-1]):
+        raise ValueError(f"background grid {grid} (rows, cols) must fit in the image "
+                         f"{image.shape[-2:]}")
+    if not 0 <= n_drop <= n_r * n_c - 2:
+        raise ValueError(f"n_drop must be in [0, {n_r * n_c - 2}] for grid {grid}, got {n_drop}")
+    return _background(image, (n_r, n_c), int(n_drop), jnp.asarray(k_sigma, jnp.float64))
+
+
+@functools.partial(jax.jit, static_argnums=(1, 2))
+def _background(image: Array, grid: tuple[int, int], n_drop: int, k_sigma: Array) -> Background:
+    ri = jnp.asarray(sample_positions(image.shape[-2], grid[0]))
+    ci = jnp.asarray(sample_positions(image.shape[-1], grid[1]))
+    sample = image[..., ri[:, None], ci[None, :]].reshape(*image.shape[:-2], -1)
+    keep = jnp.sort(sample, axis=-1)[..., : sample.shape[-1] - n_drop]  # 1088 values: cheap
+    mu = jnp.mean(keep, axis=-1)
+    sigma = jnp.std(keep, axis=-1, ddof=1)
+    return Background(mu, sigma, mu + k_sigma * sigma)
+
+
+# --------------------------------------------------------------------------- §3.6.3 extraction
+
+
+class Stars(NamedTuple):
+    """Stars extracted from one frame (leading ``(B,)`` for a batch), padded to ``max_stars``.
+
+    Per-star arrays (shape ``(max_stars,)``; zero where ``mask`` is false), in raster order of
+    each cluster's first pixel (the thesis' scan order):
+
+    Attributes:
+        x, y: centre-of-mass centroid [pixels] (x = column, y = row; Eq. 3.6, 3.7).
+        brightness: B = Σ (b_i − b_R) over the cluster [ADU] (Eq. 3.3).
+        magnitude: m_obs = −2.5 log10(B / B_ref) (Eq. 3.8).
+        n_pixels: pixels in the cluster.
+        peak: brightest pixel value minus b_R [ADU].
+        first_pixel: linear index ``row * cols + col`` of the cluster's first pixel.
+        mask: valid entries.
+        n_stars: clusters with ``min_pixels <= n <= max_pixels`` found (may exceed
+            ``max_stars``; then only the first ``max_stars`` are returned).
+        n_clusters: all clusters found, any size.
+        n_lit: pixels above the threshold.
+        overflow: ``n_stars > max_stars`` or ``n_lit > max_lit_pixels``: the output is
+            incomplete.
+        background: the ``Background`` used (b_R = its mean).
+        iterations: segmentation label-propagation iterations.
+    """
+
+    x: Float[Array, "... n"]
+    y: Float[Array, "... n"]
+    brightness: Float[Array, "... n"]
+    magnitude: Float[Array, "... n"]
+    n_pixels: Int[Array, "... n"]
+    peak: Float[Array, "... n"]
+    first_pixel: Int[Array, "... n"]
+    mask: Bool[Array, "... n"]
+    n_stars: Int[Array, "..."]
+    n_clusters: Int[Array, "..."]
+    n_lit: Int[Array, "..."]
+    overflow: Bool[Array, "..."]
+    background: Background
+    iterations: Int[Array, "..."]
+
+
+def extract_stars(
+    image: Float[ArrayLike, "... rows cols"], *, max_stars: int = 256,
+    max_lit_pixels: int = 16384, min_pixels: int = 3, max_pixels: int = 200,
+    grid: tuple[int, int] = (32, 34), n_drop: int = 64, k_sigma: float | ArrayLike = 5.0,
+    b_ref: float | ArrayLike = 1.0, bias: tuple[int, int] | None = None,
+    threshold: float | ArrayLike | None = None,
+) -> Stars:
+    """The §3.6.3 star extractor: (bias) → background → threshold → clusters → centroids.
+
+    1. optionally ``correct_column_bias(image, *bias)`` (the thesis pipeline, §3.6.3/§6.2);
+    2. ``estimate_background`` → b_R = μ_bkg and the threshold μ_bkg + k σ_bkg (or the given
+       ``threshold``);
+    3. lit pixels (value > threshold) grouped into 8-connected clusters; clusters with fewer than
+       ``min_pixels`` (hot pixels) or more than ``max_pixels`` (extended objects) rejected;
+    4. per cluster, B = Σ (b_i − b_R) (Eq. 3.3), S_x = Σ x_i (b_i − b_R) (Eq. 3.4),
+       S_y = Σ y_i (b_i − b_R) (Eq. 3.5), x_c = S_x / B (Eq. 3.6), y_c = S_y / B (Eq. 3.7),
+       m_obs = −2.5 log10(B / B_ref) (Eq. 3.8).
+
+    Args:
+        image: ``(rows, cols)`` or ``(B, rows, cols)`` [ADU].
+        max_stars: output capacity (static).
+        max_lit_pixels: capacity of the lit-pixel list of the segmentation (static); 16384 is
+            1.6 % of a 1024² frame, above a star field's "much less than 1 %" (§6.4).
+        min_pixels, max_pixels: accepted cluster sizes (thesis: 3 and 200).
+        grid, n_drop, k_sigma: background estimator (``estimate_background``).
+        b_ref: reference brightness B_ref of Eq. 3.8 [ADU] (the magnitude zero point:
+            m_obs = 0 at B = B_ref).
+        bias: ``(n_sample, n_reject)`` to correct column and row bias first, or ``None``.
+        threshold: an absolute threshold [ADU] replacing μ_bkg + kσ_bkg (b_R stays μ_bkg).
+
+    Returns:
+        ``Stars``.
+
+    Raises:
+        ValueError: bad image or parameters (see ``correct_column_bias``,
+            ``estimate_background``), ``min_pixels < 1`` or ``max_pixels < min_pixels``.
+    """
+    image = _as_image(image)
+    if bias is not None:
+        image = correct_column_bias(image, *bias)
+    if min_pixels < 1 or max_pixels < min_pixels:
+        raise ValueError(f"need 1 <= min_pixels <= max_pixels, got {min_pixels}, {max_pixels}")
+    if max_stars < 1 or max_lit_pixels < 1:
+        raise ValueError("max_stars and max_lit_pixels must be >= 1")
+    bkg = estimate_background(image, grid, n_drop, k_sigma)
+    thr = bkg.threshold if threshold is None else jnp.broadcast_to(
+        jnp.asarray(threshold, jnp.float64), bkg.threshold.shape)
+    fn = _extract_batch if image.ndim == 3 else _extract_single
+    return fn(image, bkg, thr, jnp.asarray(b_ref, jnp.float64), int(max_stars),
+              int(max_lit_pixels), int(min_pixels), int(max_pixels))
+
+
+def _extract_one(image: Array, bkg: Background, thr: Array, b_ref: Array, max_stars: int,
+                 cap: int, min_pixels: int, max_pixels: int) -> Stars:
+    h, w = image.shape
+    lit = lit_pixel_components(image > thr, cap)
+    b_r = bkg.mean
+    v = jnp.where(lit.valid, image.reshape(-1)[jnp.minimum(lit.index, h * w - 1)] - b_r, 0.0)
+    seg = lit.label  # padding slots carry label == cap: dropped by num_segments
+    count = jax.ops.segment_sum(lit.valid.astype(jnp.int32), seg, num_segments=cap)
+    b = jax.ops.segment_sum(v, seg, num_segments=cap)                         # Eq. 3.3
+    s_x = jax.ops.segment_sum(lit.col * v, seg, num_segments=cap)             # Eq. 3.4
+    s_y = jax.ops.segment_sum(lit.row * v, seg, num_segments=cap)             # Eq. 3.5
+    peak = jax.ops.segment_max(v, seg, num_segments=cap)
+    is_root = lit.valid & (lit.label == jnp.arange(cap))
+    good = is_root & (count >= min_pixels) & (count <= max_pixels)
+    slot, n_stars = compact_indices(good, max_stars)
+    mask = jnp.arange(max_stars) < n_stars
+    slot = jnp.where(mask, slot, 0)
+    bs = jnp.where(mask, b[slot], 1.0)
+    x = jnp.where(mask, s_x[slot] / bs, 0.0)                                   # Eq. 3.6
+    y = jnp.where(mask, s_y[slot] / bs, 0.0)                                   # Eq. 3.7
+    mag = jnp.where(mask, -2.5 * jnp.log10(bs / b_ref), 0.0)                   # Eq. 3.8
+    return Stars(
+        x=x, y=y, brightness=jnp.where(mask, bs, 0.0), magnitude=mag,
+        n_pixels=jnp.where(mask, count[slot], 0), peak=jnp.where(mask, peak[slot], 0.0),
+        first_pixel=jnp.where(mask, lit.index[slot], 0), mask=mask, n_stars=n_stars,
+        n_clusters=jnp.sum(is_root, dtype=jnp.int32), n_lit=lit.n_lit,
+        overflow=(n_stars > max_stars) | lit.overflow, background=bkg,
+        iterations=lit.iterations)
+
+
+_extract_single = jax.jit(_extract_one, static_argnums=(4, 5, 6, 7))
+_extract_batch = jax.jit(jax.vmap(_extract_one, in_axes=(0, 0, 0, None, None, None, None, None)),
+                         static_argnums=(4, 5, 6, 7))
+
+
+# --------------------------------------------------------------------------- §4.4 window
+
+
+class WindowCentroids(NamedTuple):
+    """``window_centroid`` output, leading shape ``(...)`` of the guesses.
+
+    Attributes:
+        x, y: centre of mass over the window [pixels].
+        brightness: Σ (b_i − background) over the window [ADU].
+        centre_x, centre_y: the window's central pixel (column, row).
+        inside: the window lies wholly inside the image (else it was clipped to the edge
+            and the centroid is not the centred one).
+    """
+
+    x: Float[Array, "..."]
+    y: Float[Array, "..."]
+    brightness: Float[Array, "..."]
+    centre_x: Int[Array, "..."]
+    centre_y: Int[Array, "..."]
+    inside: Bool[Array, "..."]
+
+
+def window_centroid(image: Float[ArrayLike, "rows cols"], guesses: Float[ArrayLike, "... 2"],
+                    size: int = 3, background: float | ArrayLike = 0.0,
+                    recentre: bool = False) -> WindowCentroids:
+    """§4.4 centroid: centre of mass over a ``size × size`` window around each guess.
+
+    The window is centred on the pixel containing the guess ``(x, y)`` (the true position in
+    the thesis' simulations); with ``recentre`` it is moved once to the brightest pixel of that
+    first window ("in a real application … centred on the brightest pixel", §4.4). All pixels of
+    the window count (no threshold), with ``background`` subtracted first (Eq. 3.3–3.7 over the
+    window). A window reaching past the edge is shifted inside and flagged ``inside = False``.
+
+    Args:
+        image: ``(rows, cols)`` [ADU]; for a batch of frames, vmap this function.
+        guesses: ``(..., 2)`` positions (x = column, y = row) [pixels].
+        size: odd window size (static), 3 in the thesis, ``<= min(rows, cols)``.
+        background: value subtracted from every pixel [ADU] (scalar or broadcastable to
+            the guesses' leading shape).
+        recentre: recentre on the window's brightest pixel before the centroid.
+
+    Raises:
+        ValueError: image not 2-D or empty, guesses without a trailing axis of 2, even or
+            too large ``size``.
+    """
+    image = _as_image(image)
+    if image.ndim != 2:
+        raise ValueError(f"window_centroid takes one (rows, cols) image (vmap for a batch), "
+                         f"got shape {image.shape}")
+    guesses = jnp.asarray(guesses, jnp.float64)
+    if guesses.ndim < 1 or guesses.shape[-1] != 2:
+        raise ValueError(f"guesses must be (..., 2) positions (x, y), got {guesses.shape}")
+    if size < 1 or size % 2 == 0 or size > min(image.shape):
+        raise ValueError(f"size must be odd and <= {min(image.shape)}, got {size}")
+    bkg = jnp.broadcast_to(jnp.asarray(background, jnp.float64), guesses.shape[:-1])
+    return _window(image, guesses, bkg, int(size), bool(recentre))
+
+
+@functools.partial(jax.jit, static_argnums=(3, 4))
+def _window(image: Array, guesses: Array, bkg: Array, size: int, recentre: bool):
+    h, w = image.shape
+    half = size // 2
+    d = jnp.arange(-half, half + 1)
+    cx = jnp.round(guesses[..., 0]).astype(jnp.int32)
+    cy = jnp.round(guesses[..., 1]).astype(jnp.int32)
+
+    def clip(cx, cy):
+        return jnp.clip(cx, half, w - 1 - half), jnp.clip(cy, half, h - 1 - half)
+
+    def patch(cx, cy):  # (..., size, size), rows then columns
+        return image[(cy[..., None] + d)[..., :, None], (cx[..., None] + d)[..., None, :]]
+
+    ccx, ccy = clip(cx, cy)
+    if recentre:
+        p = patch(ccx, ccy).reshape(*ccx.shape, -1)
+        k = jnp.argmax(p, axis=-1)
+        cx, cy = ccx + k % size - half, ccy + k // size - half
+        ccx, ccy = clip(cx, cy)
+    inside = (ccx == cx) & (ccy == cy)
+    v = patch(ccx, ccy) - bkg[..., None, None]
+    b = jnp.sum(v, axis=(-2, -1))                                               # Eq. 3.3
+    xs = jnp.sum(v * (ccx[..., None, None] + d[None, :]), axis=(-2, -1))        # Eq. 3.4
+    ys = jnp.sum(v * (ccy[..., None, None] + d[:, None]), axis=(-2, -1))        # Eq. 3.5
+    return WindowCentroids(xs / b, ys / b, b, ccx, ccy, inside)                 # Eq. 3.6, 3.7
+
+
+# --------------------------------------------------------------------------- CRB
+
+
+def pixelated_centroid_fisher(flux: float | ArrayLike, sigma_psf: float,
+                              x0: float | ArrayLike = 0.0, y0: float | ArrayLike = 0.0,
+                              background: float | ArrayLike = 0.0,
+                              half_width: int | None = None) -> Float[Array, "... 2 2"]:
+    """Fisher information of (x0, y0) for a pixelated Gaussian PSF with Poisson noise only.
+
+    Pixel (i, j) (centre x = j, y = i, unit square) expects
+    μ_ij = N·P_x(j)·P_y(i) + b, with P_x(j) = ½[erf((j + ½ − x0)/(√2 σ)) − erf((j − ½ − x0)/(√2 σ))]
+    (the Gaussian integrated over the pixel), and for independent Poisson pixels
+    F = Σ_ij ∇μ_ij ∇μ_ijᵀ / μ_ij, where
+    ∂P_x/∂x0 = [φ((j − ½ − x0)/σ) − φ((j + ½ − x0)/σ)]/σ (φ the standard normal density).
+    The sum runs over ``(2·half_width + 1)²`` pixels centred on the pixel containing the star.
+
+    Args:
+        flux: expected detected signal N of the star [electrons] (Poisson: electrons, not ADU).
+        sigma_psf: PSF standard deviation per axis [pixels].
+        x0, y0: star position [pixels]; broadcast with ``flux`` and ``background``.
+        background: expected background per pixel b [electrons] (sky, dark current), Poisson.
+        half_width: pixels on each side (static); default ⌈6σ⌉ + 1 (needs a concrete σ).
+
+    Returns:
+        ``(..., 2, 2)`` Fisher matrix [pixel⁻²] (order x, y).
+    """
+    if half_width is None:
+        half_width = int(math.ceil(6.0 * float(sigma_psf))) + 1
+    flux, x0, y0, background = jnp.broadcast_arrays(
+        *(jnp.asarray(a, jnp.float64) for a in (flux, x0, y0, background)))
+    return _fisher(flux, jnp.float64(sigma_psf), x0, y0, background, int(half_width))
+
+
+@functools.partial(jax.jit, static_argnums=5)
+def _fisher(flux, sigma, x0, y0, bkg, half_width):
+    k = jnp.arange(-half_width, half_width + 1, dtype=jnp.float64)
+
+    def axis(c):  # pixel probabilities and their derivatives along one axis, (..., K)
+        centre = jnp.round(c)[..., None] + k
+        lo, hi = (centre - 0.5 - c[..., None]) / sigma, (centre + 0.5 - c[..., None]) / sigma
+        p = 0.5 * (erf(hi / math.sqrt(2)) - erf(lo / math.sqrt(2)))
+        phi = lambda z: jnp.exp(-0.5 * z * z) / math.sqrt(2 * math.pi)  # noqa: E731
+        return p, (phi(lo) - phi(hi)) / sigma
+
+    px, dpx = axis(x0)
+    py, dpy = axis(y0)
+    mu = flux[..., None, None] * py[..., :, None] * px[..., None, :] + bkg[..., None, None]
+    gx = flux[..., None, None] * py[..., :, None] * dpx[..., None, :]
+    gy = flux[..., None, None] * dpy[..., :, None] * px[..., None, :]
+    inv = jnp.where(mu > 0, 1.0 / jnp.where(mu > 0, mu, 1.0), 0.0)
+    f = lambda a, b: jnp.sum(a * b * inv, axis=(-2, -1))  # noqa: E731
+    fxx, fxy, fyy = f(gx, gx), f(gx, gy), f(gy, gy)
+    return jnp.stack([jnp.stack([fxx, fxy], -1), jnp.stack([fxy, fyy], -1)], -2)
+
+
+def pixelated_centroid_crb(flux: float | ArrayLike, sigma_psf: float,
+                           x0: float | ArrayLike = 0.0, y0: float | ArrayLike = 0.0,
+                           background: float | ArrayLike = 0.0,
+                           half_width: int | None = None) -> tuple[Array, Array]:
+    """Cramér–Rao lower bound on the per-axis centroid error of a pixelated Gaussian PSF.
+
+    σ_x ≥ √[(F⁻¹)_xx], σ_y ≥ √[(F⁻¹)_yy] for any unbiased estimator, F from
+    ``pixelated_centroid_fisher`` (same arguments) [pixels]. Limits: for σ_psf ≫ 1 pixel and no
+    background, σ_x → σ_psf/√N (the continuous Gaussian); pixelation raises it, most for a star
+    at a pixel centre when σ_psf ≲ 0.5 pixel; background raises it further.
+    """
+    f = pixelated_centroid_fisher(flux, sigma_psf, x0, y0, background, half_width)
+    cov = jnp.linalg.inv(f)
+    return jnp.sqrt(cov[..., 0, 0]), jnp.sqrt(cov[..., 1, 1])
