@@ -37,7 +37,7 @@ from scipy.special import erf
 
 from startrack_jax.sensor.camera import sensor_state, star1000_camera
 from startrack_jax.sensor.processing import correct_column_bias, extract_stars
-from startrack_jax.sensor.render import render_pixels
+from startrack_jax.sensor.rendering import render_pixels
 
 N_SAMPLE, N_REJECT = 136, 8
 

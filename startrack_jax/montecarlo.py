@@ -49,7 +49,8 @@ from tqdm import tqdm
 from . import observe as ob
 from .catalog import StarTable, load_hipparcos2, merge_close_stars
 from .starid.pairs import PairDatabase, build_database
-from .starid.reference import PyramidConfig, Status, identify_reference
+from .starid.pyramid import identify
+from .starid.reference import PyramidConfig, Status
 
 ARCSEC_PER_RAD = 180 * 3600 / math.pi
 NAS_PER_ARCSEC = 10**9  # integer unit of the error sums (nano-arcsecond)
@@ -105,7 +106,8 @@ class MonteCarloSetup:
         block: scenes per simulator call (aligned blocks, module docstring).
         exact_error: Eq. 4.7 instead of the thesis' Eq. 4.8.
         identifier: ``f(database, scenes, pyramid)`` returning ids ``(B, n)``, status ``(B,)``
-            and attitudes ``(B, 3, 3)`` (default the reference Pyramid).
+            and attitudes ``(B, 3, 3)`` (default the batched JAX Pyramid, ``starid.identify``;
+            ``starid.identify_reference`` gives the same outcomes, ~20× slower).
         label: free text stored in the manifest.
     """
 
@@ -116,7 +118,7 @@ class MonteCarloSetup:
     id_map: np.ndarray
     block: int = 100
     exact_error: bool = False
-    identifier: Callable[..., Any] = field(default=identify_reference, compare=False)
+    identifier: Callable[..., Any] = field(default=identify, compare=False)
     label: str = ""
 
     def __post_init__(self) -> None:
@@ -152,7 +154,8 @@ class MonteCarloSetup:
 
 _CODE_MODULES = ("startrack_jax.observe", "startrack_jax.geometry", "startrack_jax.attitude",
                  "startrack_jax.starid.reference", "startrack_jax.starid.kernels",
-                 "startrack_jax.starid.kvector", "startrack_jax.starid.pairs")
+                 "startrack_jax.starid.kvector", "startrack_jax.starid.pairs",
+                 "startrack_jax.starid.pyramid")
 
 
 def _source_hash(module: str | None) -> str:
@@ -175,7 +178,8 @@ def thesis_setup(order: str = "position", pyramid: PyramidConfig | None = None,
                  resolution: int = 128, m_offset: float = -0.42, tolerance_arcsec: float = 170.0,
                  min_sep_deg: float = 1.06295, size_ratio: float = 1.5,
                  merge_radius_deg: float = 0.05, false_stars: ob.FalseStars | None = None,
-                 block: int = 100) -> MonteCarloSetup:
+                 block: int = 100, curves: str = "analytic",
+                 identifier: Callable[..., Any] = identify) -> MonteCarloSetup:
     """The §5.4.2 configuration: merged Hipparcos-2 (PROC_CAT, 0.05°), observation catalogue
     V ≤ 7.0, identification catalogue V ≤ 5.0 (a subset), 25.457° square FOV, 128 px,
     m_offset −0.42, δθ = 170″ (``tolerance_arcsec`` replaces the pyramid's), min_sep 1.06295°,
@@ -186,6 +190,9 @@ def thesis_setup(order: str = "position", pyramid: PyramidConfig | None = None,
         pyramid: identifier switches (default ``PyramidConfig.v01()``, Table 5.3).
         false_star_rate: mean false stars per scene (``FalseStars`` defaults otherwise; the
             thesis ran none, §5.4.11.3); ``false_stars`` gives the full model instead.
+        curves: observation curves by name (``observe.named_curves``: "analytic", or "image"
+            for the curves measured on rendered STAR-1000 frames).
+        identifier: as ``MonteCarloSetup.identifier``.
     """
     pyramid = PyramidConfig.v01() if pyramid is None else pyramid
     pyramid = dataclasses.replace(pyramid, tolerance_arcsec=float(tolerance_arcsec))
@@ -195,7 +202,7 @@ def thesis_setup(order: str = "position", pyramid: PyramidConfig | None = None,
     ident = merged.select(np.flatnonzero(v <= identification_limit))
     fs = false_stars if false_stars is not None else ob.FalseStars(rate=float(false_star_rate))
     cfg = ob.ObservationConfig(fov_deg=fov_deg, resolution=resolution, m_offset=m_offset,
-                               order=order, false_stars=fs)
+                               order=order, false_stars=fs, curves=ob.named_curves(curves))
     colours = (("B", "V"), ("V", "I"))
     index = ob.build_sky_index(observed, cfg, colours=colours)
     database = build_database(ident, fov_deg, min_sep_deg=min_sep_deg, size_ratio=size_ratio)
@@ -203,8 +210,9 @@ def thesis_setup(order: str = "position", pyramid: PyramidConfig | None = None,
         raise ValueError(f"database colours {database.colour_bands} differ from {colours}")
     id_map = identification_rows(observed.ids, database.ids)
     label = (f"thesis §5.4.2: merged HIP2 V<={observation_limit:g} observed, "
-             f"V<={identification_limit:g} identified, order={order}")
-    return MonteCarloSetup(index, cfg, database, pyramid, id_map, block=block, label=label)
+             f"V<={identification_limit:g} identified, order={order}, curves={curves}")
+    return MonteCarloSetup(index, cfg, database, pyramid, id_map, block=block, label=label,
+                           identifier=identifier)
 
 
 # ----------------------------------------------------------------------------- scoring
@@ -437,9 +445,11 @@ def run_monte_carlo(setup: MonteCarloSetup, n_scenes: int, seed: int, chunk: int
     plan = _plan(existing, n_scenes, chunk)
     key = jax.random.PRNGKey(seed)
     todo = sum(e - s for s, e, p in plan if p is None)
-    if todo:  # compile the simulator outside the timed chunks
-        jax.block_until_ready(ob.simulate(setup.index, setup.observation, key, setup.block)[0]
-                              .vectors)
+    if todo:  # compile the simulator and identifier outside the timed chunks
+        warm = ob.simulate(setup.index, setup.observation, key, setup.block)[0]
+        size = min(chunk, n_scenes)
+        tiled = jax.tree.map(lambda x: np.resize(np.asarray(x), (size,) + x.shape[1:]), warm)
+        jax.block_until_ready(setup.identifier(setup.database, tiled, setup.pyramid).status)
     counts = dict.fromkeys(COUNT_KEYS, 0)
     hist = np.zeros(len(HIST_EDGES_ARCSEC) - 1, np.int64)
     seconds, used, computed, new_chunks = 0.0, [], 0, 0

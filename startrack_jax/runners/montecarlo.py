@@ -8,9 +8,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from startrack_jax.montecarlo import run_monte_carlo, thesis_setup
-from startrack_jax.starid.reference import PyramidConfig
+from startrack_jax.starid import PyramidConfig, identify, identify_reference
 
 from ..results import RunResult
+
+IDENTIFIERS = {"jax": identify, "reference": identify_reference}
 
 
 @dataclass(frozen=True)
@@ -33,6 +35,10 @@ class PyramidMonteCarlo:
         false_star_rate: mean false stars per scene (the thesis ran none).
         tolerance_arcsec: δθ [″] (§5.4.2: 170).
         checkpoint_dir: folder for the chunk files (resume / extend); "": none.
+        identifier: "jax" (``starid.identify``, batched) or "reference" (the numpy oracle;
+            same outcomes, ~20× slower).
+        curves: observation curves, "analytic" (§5.4.2 anchors) or "image" (measured on
+            rendered STAR-1000 frames, ``sensor.curves``).
     """
 
     n_scenes: int = 1_000_000
@@ -46,6 +52,15 @@ class PyramidMonteCarlo:
     false_star_rate: float = 0.0
     tolerance_arcsec: float = 170.0
     checkpoint_dir: str = ""
+    identifier: str = "jax"
+    curves: str = "analytic"
+
+    def __post_init__(self) -> None:
+        if self.identifier not in IDENTIFIERS:
+            raise ValueError(f"identifier must be one of {sorted(IDENTIFIERS)}, not "
+                             f"{self.identifier!r}")
+        if self.curves not in ("analytic", "image"):
+            raise ValueError(f"curves must be 'analytic' or 'image', not {self.curves!r}")
 
     def pyramid(self) -> PyramidConfig:
         cols = tuple(t if t > 0 else None for t in self.colour_tolerances)
@@ -60,7 +75,8 @@ class PyramidMonteCarlo:
 
 def run_pyramid_monte_carlo(p: PyramidMonteCarlo, seed: int) -> RunResult:
     setup = thesis_setup(p.order, p.pyramid(), p.false_star_rate,
-                         tolerance_arcsec=p.tolerance_arcsec)
+                         tolerance_arcsec=p.tolerance_arcsec, curves=p.curves,
+                         identifier=IDENTIFIERS[p.identifier])
     res = run_monte_carlo(setup, p.n_scenes, seed, chunk=p.chunk,
                           out_dir=p.checkpoint_dir or None, progress=True)
     q = {k: float(v) for k, v in res.rates().items()}

@@ -20,7 +20,7 @@ from scipy.spatial import cKDTree
 from ..results import RunResult
 from ..sensor.camera import Camera, SensorState, sensor_state, star1000_camera
 from ..sensor.processing import correct_column_bias, extract_stars
-from ..sensor.render import render_pixels
+from ..sensor.rendering import render_pixels
 
 
 def _magnitudes(rng: np.random.Generator, n: int, v_range: tuple[float, float],

@@ -1,12 +1,36 @@
-"""Runners for the star-identification experiments: Tables 5.1 and 5.2 (kernel generators)."""
+"""Runners for the star-identification experiments: Tables 5.1 and 5.2 (kernel generators),
+Fig. 5.7 (k-vector size), Fig. 5.10 (feature reductions) and a per-star accuracy study."""
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import time
 from dataclasses import dataclass
+from pathlib import Path
 
+import jax
 import matplotlib.pyplot as plt
+import numpy as np
 
+from startrack_jax import observe as ob
+from startrack_jax.catalog import WorkingCatalog
+from startrack_jax.config import load_config, parse_params
+from startrack_jax.montecarlo import (
+    HIST_EDGES_ARCSEC,
+    attitude_errors,
+    run_monte_carlo,
+    thesis_setup,
+)
+from startrack_jax.starid import (
+    PyramidConfig,
+    Status,
+    build_database,
+    identify,
+    identify_reference,
+)
 from startrack_jax.starid.kernels import expected_time_to_discovery, worst_case_failure_count_sum
+from startrack_jax.starid.reference import ARCSEC
 
 from ..results import RunResult
 
@@ -40,3 +64,252 @@ def run_kernel_metrics(p: KernelMetrics, seed: int) -> RunResult:
     a2.set(xlabel="observed stars n", ylabel="worst-case failure count sum")
     a1.legend()
     return RunResult(q, {"kernel_metrics": rows}, {"tables_5_1_5_2": fig})
+
+
+# ----------------------------------------------------------------------------- Fig. 5.7
+
+
+@dataclass(frozen=True)
+class KvectorSizeTiming:
+    """Pyramid run time versus k-vector size (Fig. 5.7, §5.3.1.2): the §5.4.2 setup with
+    m_offset −0.3 (the thesis' setting for this test), v03 switches, identical scenes for
+    every size ratio m / n_pairs.
+
+    Attributes:
+        ratios: k-vector elements per pair (thesis 0.004 … 1024).
+        n_scenes: scenes timed with the batched identifier (best of ``repeat``).
+        reference_scenes: of them, timed with the numpy reference too (0: skip).
+        repeat: timing repeats.
+        m_offset: observation sensitivity shift.
+    """
+
+    ratios: tuple[float, ...] = (0.004, 0.0156, 0.0625, 0.25, 1.0, 1.5, 4.0, 16.0, 64.0, 256.0,
+                                 1024.0)
+    n_scenes: int = 20000
+    reference_scenes: int = 1000
+    repeat: int = 3
+    m_offset: float = -0.3
+
+
+def _best_time(f, repeat: int) -> float:
+    best = math.inf
+    for _ in range(repeat):
+        t = time.perf_counter()
+        jax.block_until_ready(f())
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def run_kvector_size_timing(p: KvectorSizeTiming, seed: int) -> RunResult:
+    setup = thesis_setup("magnitude", PyramidConfig.v03(), m_offset=p.m_offset)
+    base = setup.database
+    ident = load_working_subset(setup)
+    scenes, _ = ob.simulate(setup.index, setup.observation, jax.random.PRNGKey(seed), p.n_scenes)
+    scenes = jax.tree.map(np.asarray, scenes)
+    sub = jax.tree.map(lambda x: x[: p.reference_scenes], scenes)
+    q, rows = {}, []
+    first = None
+    for r in p.ratios:
+        db = build_database(ident, base.fov_deg, min_sep_deg=base.min_sep_deg, size_ratio=r)
+        out = identify(db, scenes, setup.pyramid)  # compiles (the k-vector length is a shape)
+        status = np.asarray(out.status)
+        first = status if first is None else first
+        if not np.array_equal(status, first):
+            raise AssertionError(f"k-vector ratio {r} changed the outcomes")  # it must not
+        t_jax = _best_time(lambda db=db: identify(db, scenes, setup.pyramid).status, p.repeat)
+        us = t_jax / p.n_scenes * 1e6
+        t_ref = math.nan
+        if p.reference_scenes:
+            t0 = time.perf_counter()
+            identify_reference(db, sub, setup.pyramid)
+            t_ref = (time.perf_counter() - t0) / p.reference_scenes * 1e6
+        q[f"batched run time per identification, ratio {r:g} [us]"] = us
+        q[f"reference run time per identification, ratio {r:g} [us]"] = t_ref
+        rows.append(dict(ratio=r, kvector_elements=db.kvector.size, batched_us=us,
+                         reference_us=t_ref))
+    ratios = [row["ratio"] for row in rows]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(ratios, [row["batched_us"] for row in rows], "o-", label="batched JAX (2 threads)")
+    if p.reference_scenes:
+        ax.plot(ratios, [row["reference_us"] for row in rows], "s-", label="numpy reference")
+    ax.set(xscale="log", yscale="log", xlabel="k-vector size / number of pairs",
+           ylabel="µs per identification", title=f"{base.n_pairs} pairs, {p.n_scenes} scenes")
+    ax.legend()
+    return RunResult(q, {"kvector_size_timing": rows}, {"fig_5_7": fig})
+
+
+def load_working_subset(setup):
+    """The identification catalogue of a ``thesis_setup`` as a ``WorkingCatalog``."""
+    db = setup.database
+    return WorkingCatalog(catalog="identification catalogue of thesis_setup", epoch=math.nan,
+                          ids=db.ids, vectors=db.vectors, band="V", magnitudes=db.magnitudes,
+                          colour_bands=db.colour_bands, colours=db.colours)
+
+
+# ----------------------------------------------------------------------------- Fig. 5.10
+
+
+@dataclass(frozen=True)
+class FeatureReductions:
+    """Fig. 5.10: the factor by which each added feature (one Table 5.3–5.9 row to the next)
+    reduces the rate of incorrect attitudes (> 30°, the thesis' proxy for misidentification,
+    and > 1°). The rows are the Monte Carlo configs named in ``tables`` (their parameters and
+    checkpoints: a finished full run is reused, not recomputed).
+
+    Attributes:
+        tables: experiment config names, in the order features are added.
+        experiments_dir: where the configs are.
+        n_scenes: scenes per row (overrides the configs').
+        reuse_checkpoints: use the configs' checkpoint folders (False: compute afresh).
+    """
+
+    tables: tuple[str, ...] = ("table_5_3_v01_position", "table_5_4_mirror_all_triads",
+                               "table_5_5_max_15_kernels", "table_5_6_sorted_by_magnitude",
+                               "table_5_7_magnitude_filter", "table_5_8_bv_filter",
+                               "table_5_9_vi_filter")
+    experiments_dir: str = "experiments"
+    n_scenes: int = 1_000_000
+    reuse_checkpoints: bool = True
+
+
+def run_feature_reductions(p: FeatureReductions, seed: int) -> RunResult:
+    from .montecarlo import IDENTIFIERS, PyramidMonteCarlo
+
+    q, rows = {}, []
+    prev = None
+    for name in p.tables:
+        cfg = load_config(Path(p.experiments_dir) / f"{name}.toml")
+        mc = parse_params(PyramidMonteCarlo, cfg.params, name)
+        setup = thesis_setup(mc.order, mc.pyramid(), mc.false_star_rate,
+                             tolerance_arcsec=mc.tolerance_arcsec, curves=mc.curves,
+                             identifier=IDENTIFIERS[mc.identifier])
+        out = mc.checkpoint_dir if p.reuse_checkpoints and mc.checkpoint_dir else None
+        res = run_monte_carlo(setup, p.n_scenes, cfg.seed, chunk=mc.chunk, out_dir=out,
+                              progress=False)
+        c = res.counts
+        row = dict(table=name, scored=c["scored"], gt1=c["error_gt_1deg"],
+                   gt30=c["error_gt_30deg"])
+        if prev is not None:
+            for key, label in (("gt30", "> 30 deg"), ("gt1", "> 1 deg")):
+                # ratio of rates (same scored count up to overflow): inf when no event left
+                a, b = prev[key] / max(prev["scored"], 1), row[key] / max(row["scored"], 1)
+                factor = a / b if b > 0 else math.inf
+                row[f"reduction {key}"] = factor
+                q[f"reduction of rate {label}: {prev['table']} -> {name}"] = factor
+        rows.append(row)
+        prev = row
+    fig, ax = plt.subplots(figsize=(8, 4))
+    rates = [max(r["gt30"], 0.5) / max(r["scored"], 1) for r in rows]
+    ax.semilogy(range(1, len(rows) + 1), rates, "o-", label="rate of error > 30° (0 → ½ event)")
+    ax.set(xticks=range(1, len(rows) + 1), xlabel="feature set (1 = Table 5.3 … 7 = 5.9)",
+           ylabel="rate", title=f"{p.n_scenes} scenes per row")
+    ax.legend()
+    return RunResult(q, {"feature_reductions": rows}, {"fig_5_10": fig})
+
+
+# ----------------------------------------------------------------------------- accuracy
+
+
+@dataclass(frozen=True)
+class IdentificationAccuracy:
+    """Per-star accuracy beyond the thesis' attitude proxy: scenes with a fixed centroid noise
+    (σ per axis, no magnitude noise unless set), the N brightest detections, every detected
+    star to ``magnitude_limit`` (observation catalogue V ≤ 7, identification V ≤ 5, §5.4.2
+    geometry), identified with the v03 switches.
+
+    A wrong star is a *close-double swap* when the catalogue star it got lies within
+    ``double_radius_arcsec`` of its true star (two stars the measurement cannot tell apart);
+    other wrong stars are *misidentifications*; a scene is a *gross misidentification* when its
+    attitude error exceeds 1°.
+
+    Attributes:
+        n_scenes: scenes (the reference figure is for 10^5).
+        sigma_arcsec: centroid σ per axis [″] (60 = 1′).
+        n_brightest: stars kept per scene.
+        magnitude_limit: detection limit [V] (hard, no probability curve).
+        tolerance_arcsec: δθ [″].
+        double_radius_arcsec: close-double radius [″].
+        chunk: scenes per simulate/identify call.
+    """
+
+    n_scenes: int = 100_000
+    sigma_arcsec: float = 60.0
+    n_brightest: int = 10
+    magnitude_limit: float = 6.0
+    tolerance_arcsec: float = 170.0
+    double_radius_arcsec: float = 340.0
+    chunk: int = 10000
+
+
+def run_identification_accuracy(p: IdentificationAccuracy, seed: int) -> RunResult:
+    cfg = dataclasses.replace(PyramidConfig.v03(), tolerance_arcsec=p.tolerance_arcsec)
+    setup = thesis_setup("magnitude", cfg, tolerance_arcsec=p.tolerance_arcsec)
+    pitch_arcsec = setup.observation.pixel_pitch * 180 * 3600 / math.pi
+    curves = ob.plain_curves(sigma_px=p.sigma_arcsec / pitch_arcsec,
+                             magnitude_limit=p.magnitude_limit)
+    obs = dataclasses.replace(setup.observation, m_offset=0.0, n_brightest=p.n_brightest,
+                              curves=curves)
+    db, id_map = setup.database, setup.id_map
+    key = jax.random.PRNGKey(seed)
+    tot = dict.fromkeys(("scenes", "identified", "stars_identified", "stars_wrong",
+                         "swaps", "misids", "scenes_wrong", "scenes_swap_only",
+                         "scenes_misid", "gross", "wrong_not_in_catalogue"), 0)
+    cos_double = math.cos(p.double_radius_arcsec * ARCSEC)
+    hist = np.zeros(len(HIST_EDGES_ARCSEC) - 1, np.int64)
+    for start in range(0, p.n_scenes, p.chunk):
+        n = min(p.chunk, p.n_scenes - start)
+        scenes, truth = ob.simulate(setup.index, obs, key, n, start=start)
+        res = identify(db, scenes, cfg)
+        ids, status = np.asarray(res.ids, np.int64), np.asarray(res.status)
+        rows = np.asarray(truth.ids)
+        true_id = np.where(rows >= 0, id_map[np.maximum(rows, 0)], -1)
+        got = (ids >= 0) & np.asarray(scenes.mask)
+        wrong = got & (ids != true_id)
+        near = np.zeros_like(wrong)
+        w = np.argwhere(wrong & (true_id >= 0))
+        if len(w):
+            a = db.vectors[ids[w[:, 0], w[:, 1]]]
+            b = db.vectors[true_id[w[:, 0], w[:, 1]]]
+            near[w[:, 0], w[:, 1]] = np.einsum("ij,ij->i", a, b) >= cos_double
+        swap, misid = wrong & near, wrong & ~near
+        ok = status == Status.IDENTIFIED
+        err = np.full(n, np.nan)
+        err[ok] = attitude_errors(np.asarray(truth.attitudes)[ok], np.asarray(res.attitudes)[ok])
+        hist += np.histogram(np.degrees(err[ok]) * 3600, HIST_EDGES_ARCSEC)[0]
+        tot["scenes"] += n
+        tot["identified"] += int(ok.sum())
+        tot["stars_identified"] += int(got.sum())
+        tot["stars_wrong"] += int(wrong.sum())
+        tot["swaps"] += int(swap.sum())
+        tot["misids"] += int(misid.sum())
+        tot["wrong_not_in_catalogue"] += int(np.sum(wrong & (true_id < 0)))
+        tot["scenes_wrong"] += int(wrong.any(1).sum())
+        tot["scenes_swap_only"] += int((swap.any(1) & ~misid.any(1)).sum())
+        tot["scenes_misid"] += int(misid.any(1).sum())
+        tot["gross"] += int(np.sum(ok & (np.degrees(err) > 1.0)))
+    s, ident = tot["scenes"], max(tot["identified"], 1)
+    q = {
+        "scenes": float(s),
+        "identification rate": tot["identified"] / s,
+        "strict misidentification rate (scenes with any wrong star, per identified scene)":
+            tot["scenes_wrong"] / ident,
+        "scenes whose only wrong stars are close-double swaps (per identified scene)":
+            tot["scenes_swap_only"] / ident,
+        "scenes with a wrong star that is not a close-double swap (per identified scene)":
+            tot["scenes_misid"] / ident,
+        "gross misidentifications (attitude error > 1 deg)": float(tot["gross"]),
+        "per-star wrong rate (per identified star)": tot["stars_wrong"] / max(
+            tot["stars_identified"], 1),
+        "close-double swaps (stars)": float(tot["swaps"]),
+        "other wrong stars": float(tot["misids"]),
+        "of which stars not in the identification catalogue": float(
+            tot["wrong_not_in_catalogue"]),
+    }
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.stairs(np.maximum(hist[1:], 0.5), HIST_EDGES_ARCSEC[1:], baseline=0.5)
+    ax.axvline(3600, color="r", ls="--", lw=1)
+    ax.set(xscale="log", yscale="log", xlabel="attitude error (Eq. 4.8) [arcsec]",
+           ylabel="identified scenes per bin",
+           title=f"σ = {p.sigma_arcsec:g}″ per axis, {p.n_brightest} brightest, {s} scenes")
+    return RunResult(q, {"counts": [dict(count=k, value=v) for k, v in tot.items()]},
+                     {"attitude_errors": fig})

@@ -1,7 +1,7 @@
 """Pixel-level image simulation and processing for star trackers (thesis §3.6, §4.4, ch. 6,
 app. B.2).
 
-Rendering (``camera``, ``render``): a ``Camera`` (the §4.4 STAR-1000 ``star1000_camera``, the
+Rendering (``camera``, ``rendering``): a ``Camera`` (the §4.4 STAR-1000 ``star1000_camera``, the
 §3.6 Foveon ``foveon_camera``), its fixed pattern ``SensorState`` (``sensor_state``), a
 ``StarField`` working catalogue, ``render`` (noisy ADU frames + truth), ``expected_image``
 (noiseless, differentiable). ``curves``: Figs 4.6–4.9 measured on rendered frames, as
@@ -26,14 +26,14 @@ from .processing import correct_column_bias as correct_column_bias
 from .processing import estimate_background as estimate_background
 from .processing import extract_stars as extract_stars
 from .processing import window_centroid as window_centroid
-from .render import Frame as Frame
-from .render import RenderTruth as RenderTruth
-from .render import StarField as StarField
-from .render import digitise as digitise
-from .render import expected_image as expected_image
-from .render import expected_image_pixels as expected_image_pixels
-from .render import project as project
-from .render import render as render
-from .render import render_pixels as render_pixels
-from .render import sample_electrons as sample_electrons
-from .render import star_electrons as star_electrons
+from .rendering import Frame as Frame
+from .rendering import RenderTruth as RenderTruth
+from .rendering import StarField as StarField
+from .rendering import digitise as digitise
+from .rendering import expected_image as expected_image
+from .rendering import expected_image_pixels as expected_image_pixels
+from .rendering import project as project
+from .rendering import render as render
+from .rendering import render_pixels as render_pixels
+from .rendering import sample_electrons as sample_electrons
+from .rendering import star_electrons as star_electrons

@@ -40,7 +40,7 @@ import numpy as np
 from ..observe import ObservationCurves
 from .camera import Camera, sensor_state, star1000_camera
 from .processing import extract_stars, window_centroid
-from .render import expected_image_pixels, render_pixels, star_electrons
+from .rendering import expected_image_pixels, render_pixels, star_electrons
 
 # Fig. 4.9 anchors of the analytic model (§5.4.2): 99 %, 50 %, 1 % at m_V = 3.37, 4.466, 5.20
 # for m_offset = −0.42, i.e. at magx = m_V − m_offset:

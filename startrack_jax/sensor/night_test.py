@@ -31,7 +31,7 @@ import numpy as np
 from ..catalog import StarTable
 from .camera import Camera, sensor_state
 from .processing import extract_stars
-from .render import StarField, project, render, star_electrons
+from .rendering import StarField, project, render, star_electrons
 
 DIGITAL_UNIT_SCALE = 16.0  # 12-bit frames scaled to 16 bits (§3.6.5)
 PAIRS = ((0, 1), (0, 2), (1, 2))  # b−g, b−r, g−r

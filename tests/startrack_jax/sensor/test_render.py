@@ -6,7 +6,6 @@ numpy sums, published photometry); statistical tolerances are stated where they 
 """
 
 import dataclasses
-import importlib
 import math
 
 import equinox as eqx
@@ -18,9 +17,7 @@ from scipy import integrate
 from scipy.special import ndtr
 
 from startrack_jax.sensor import camera as cm
-
-# the package re-exports the function ``render``, which shadows the submodule's name
-rd = importlib.import_module("startrack_jax.sensor.render")
+from startrack_jax.sensor import rendering as rd
 
 
 @pytest.fixture(scope="module")

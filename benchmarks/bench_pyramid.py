@@ -1,0 +1,85 @@
+"""Benchmark: µs per identification, batched JAX Pyramid vs the numpy reference, on identical
+scenes (the Table 5.9 configuration, §5.4.2: all detected stars in magnitude order, v03 with
+every filter; and the same scenes cut to the 10 brightest stars). Compilation is timed apart.
+
+    python benchmarks/bench_pyramid.py [--scenes 20000] [--reference 2000]
+
+Context printed beside ours (not measured here): the thesis' ≈ 255 µs per identification
+(Table 5.9: 295.5 s − 40.8 s of simulation per 10^6 runs, C++ on an i7-4500U) and ≈ 150 µs for an
+open-source C++ Pyramid on a machine like this one (one core, 10 brightest, 170″).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import platform
+import time
+
+import jax
+import numpy as np
+
+from startrack_jax import observe as ob
+from startrack_jax.montecarlo import thesis_setup
+from startrack_jax.starid import PyramidConfig, identify, identify_reference
+from startrack_jax.starid.pyramid import as_numpy
+
+
+def _best(f, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        jax.block_until_ready(f())
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", type=int, default=20000)
+    ap.add_argument("--reference", type=int, default=2000, help="scenes for the numpy oracle")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"jax {jax.__version__} on {jax.devices()[0].platform}")
+    setup = thesis_setup("magnitude", PyramidConfig.v03())
+    db, cfg = setup.database, setup.pyramid
+    print(f"database: {db.n_stars} stars, {db.n_pairs} pairs; config {cfg}")
+    for label, obs in (("all detected stars (Table 5.9)", setup.observation),
+                       ("10 brightest", dataclasses.replace(setup.observation, n_brightest=10))):
+        scenes, _ = ob.simulate(setup.index, obs, jax.random.PRNGKey(0), args.scenes)
+        scenes = jax.tree.map(np.asarray, scenes)
+        n_mean = scenes.mask.sum(1).mean()
+        print(f"\n{label}: {args.scenes} scenes, {n_mean:.1f} stars per scene on average")
+        t0 = time.perf_counter()
+        jax.block_until_ready(identify(db, scenes, cfg, threads=1).status)
+        compile_1 = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        jax.block_until_ready(identify(db, scenes, cfg, threads=2).status)
+        compile_2 = time.perf_counter() - t0
+        t1 = _best(lambda: identify(db, scenes, cfg, threads=1).status, args.repeat)
+        t2 = _best(lambda: identify(db, scenes, cfg, threads=2).status, args.repeat)
+        out = as_numpy(identify(db, scenes, cfg))
+        sub = jax.tree.map(lambda x: x[: args.reference], scenes)
+        t0 = time.perf_counter()
+        ref = identify_reference(db, sub, cfg)
+        t_ref = time.perf_counter() - t0
+        same = (np.array_equal(ref.ids, out["ids"][: args.reference])
+                and np.array_equal(ref.status, out["status"][: args.reference]))
+        per = 1e6 / args.scenes
+        print(f"  first call (compile + run): {compile_1:.2f} s (1 thread), "
+              f"{compile_2:.2f} s (2 threads)")
+        print(f"  JAX, 1 thread : {t1 * per:8.1f} µs per identification")
+        print(f"  JAX, 2 threads: {t2 * per:8.1f} µs per identification "
+              f"({args.scenes / t2:,.0f} per second)")
+        print(f"  numpy reference: {t_ref * 1e6 / args.reference:7.1f} µs per identification "
+              f"({args.reference} scenes; outcomes identical to JAX: {same})")
+        print(f"  mean kernels tried {out['n_kernels'].mean():.3f}; identified "
+              f"{np.mean(out['status'] == 0):.4f}")
+    print("\nthesis ≈ 255 µs (C++, i7-4500U); open-source C++ Pyramid ≈ 150 µs (one core, "
+          "10 brightest): context figures, not measured here")
+
+
+if __name__ == "__main__":
+    main()
