@@ -260,11 +260,11 @@ def _scene(db: DeviceDatabase, config: PyramidConfig, v, m, c, mask) -> tuple[_S
     return sc, order
 
 
-def _filters(db: DeviceDatabase, config: PyramidConfig, sc: _Scene, o, star, colours: bool):
-    """Magnitude (and, with ``colours``, colour) filters of scene star o against catalogue
-    star(s) ``star``."""
+def _filters(db: DeviceDatabase, config: PyramidConfig, sc: _Scene, o, star):
+    """Magnitude and colour filters (§5.3.6–5.3.7) of scene star o against catalogue star(s)
+    ``star``."""
     ok = _passes(sc.m[o], db.magnitudes[star], config.magnitude_tolerance)
-    for col, tol in enumerate(config.colour_tolerances or ()) if colours else ():
+    for col, tol in enumerate(config.colour_tolerances or ()):
         if tol is not None:
             ok &= _passes(sc.c[o, col], db.colours[star, col], tol)
     return ok
@@ -319,8 +319,8 @@ def _triangles(db: DeviceDatabase, config: PyramidConfig, chunk: int, sc: _Scene
         c_pr = db.nbr_cosines.at[entry].get(mode="clip")
         bp, bq = big_p[owner], big_q[owner]
         ok &= (c_pr >= lo_pr) & (c_pr <= hi_pr) & _is_pair(db, bq, big_r, lo_qr, hi_qr)
-        ok &= (_filters(db, config, sc, p, bp, True) & _filters(db, config, sc, q, bq, True)
-               & _filters(db, config, sc, r, big_r, True))
+        ok &= (_filters(db, config, sc, p, bp) & _filters(db, config, sc, q, bq)
+               & _filters(db, config, sc, r, big_r))
         big_i = jnp.where(pick == 2, big_r, bp)  # (I, J, K) from (P, Q, R), per side
         big_j = jnp.where(pick == 0, bq, jnp.where(pick == 1, big_r, bp))
         big_k = jnp.where(pick == 0, big_r, bq)
@@ -481,29 +481,6 @@ class Identification(eqx.Module):
 
 
 @eqx.filter_jit
-def _identify_batch(db: DeviceDatabase, config: PyramidConfig, chunk: int, group: int,
-                    chains: int, v, m, c, mask):
-    b = mask.shape[0]
-
-    def scene(x):
-        return _identify_scene(db, config, chunk, *x)
-
-    def run(xs):
-        return lax.map(scene, xs, batch_size=group if group > 1 else None)
-
-    xs = (v, m, c, mask)
-    per = b // chains
-    if chains > 1 and per > 0:
-        parts = [run(tuple(x[s * per:(s + 1) * per] for x in xs)) for s in range(chains)]
-        if per * chains < b:
-            parts.append(run(tuple(x[per * chains:] for x in xs)))
-        out = tuple(jnp.concatenate(ys) for ys in zip(*parts, strict=True))
-    else:
-        out = run(xs)
-    return Identification(*out)
-
-
-@eqx.filter_jit
 def _identify_batch(db: DeviceDatabase, config: PyramidConfig, chunk: int, v, m, c, mask):
     out = lax.map(lambda x: _identify_scene(db, config, chunk, *x), (v, m, c, mask))
     return Identification(*out)
@@ -558,8 +535,11 @@ def identify(database: PairDatabase | DeviceDatabase, scenes,
     m = jnp.asarray(scenes.magnitudes, dtype=jnp.float64)
     k_db = db.colours.shape[1]
     col = getattr(scenes, "colours", None)
-    c = (jnp.full(mask.shape + (k_db,), jnp.nan) if col is None
-         else jnp.asarray(col, dtype=jnp.float64).reshape(mask.shape + (-1,)))
+    if col is None:
+        c = jnp.full(mask.shape + (k_db,), jnp.nan)
+    else:
+        c = jnp.asarray(col, dtype=jnp.float64)
+        c = c[..., None] if c.ndim == mask.ndim else c
     if v.shape != mask.shape + (3,) or m.shape != mask.shape:
         raise ValueError(f"vectors {v.shape}, magnitudes {m.shape} and mask {mask.shape} "
                          "disagree")
@@ -570,6 +550,11 @@ def identify(database: PairDatabase | DeviceDatabase, scenes,
     if chunk < 1 or threads < 1:
         raise ValueError("chunk and threads must be >= 1")
     b = mask.shape[0]
+    if b == 0:
+        n = mask.shape[1]
+        return Identification(jnp.zeros((0, n), jnp.int32), jnp.zeros(0, jnp.int32),
+                              jnp.zeros(0, jnp.int32), jnp.zeros((0, 3, 3)),
+                              jnp.zeros((0, 4), jnp.int32))
     parts = max(1, min(int(threads), b))
     if parts == 1:
         return _identify_batch(db, config, int(chunk), v, m, c, mask)

@@ -298,3 +298,16 @@ def test_public_api():
     assert expected_time_to_discovery("EPS", 6) > 0
     assert worst_case_failure_count_sum("PS", 5) >= 0
     assert callable(build_database) and callable(identify)
+
+
+def test_empty_batches_and_tiny_scenes(magnitude_setup):
+    db = magnitude_setup.database
+    for b, n in ((0, 5), (3, 2), (2, 5)):
+        v = np.zeros((b, n, 3))
+        v[..., 2] = 1.0  # all entries at the boresight: every pair unusable
+        scenes = ob.Scenes.from_arrays(v, np.zeros((b, n)), np.ones((b, n), bool))
+        out = pyr.as_numpy(identify(db, scenes))
+        ref = identify_reference(db, scenes)
+        assert out["ids"].shape == (b, n) and out["attitudes"].shape == (b, 3, 3)
+        np.testing.assert_array_equal(out["status"], ref.status)
+        assert np.all(out["ids"] == -1)
