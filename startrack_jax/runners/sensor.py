@@ -26,20 +26,13 @@ class ImageObservationModel:
     (§5.4.2), and the observation simulator run with them on Hipparcos-2 scenes.
 
     Attributes:
-        magx_min, magx_max, magx_step, stars_per_bin, min_pixels, k_sigma, match_radius_px,
-        column_fpn_e: the ``CurveSimulation`` settings.
+        simulation: the image Monte Carlo's settings (TOML table ``[params.simulation]``;
+            a ``[quick.simulation]`` table replaces it whole, unset keys at their defaults).
         n_scenes: simulator scenes with the image curves (0: skip).
         m_offset, resolution, fov_deg, catalogue_limit: simulator settings (§5.4.2).
     """
 
-    magx_min: float = -1.0
-    magx_max: float = 7.0
-    magx_step: float = 0.25
-    stars_per_bin: int = 400
-    min_pixels: int = 3
-    k_sigma: float = 5.0
-    match_radius_px: float = 1.5
-    column_fpn_e: float = 0.0
+    simulation: CurveSimulation = CurveSimulation()
     n_scenes: int = 20000
     m_offset: float = -0.42
     resolution: int = 1024
@@ -48,10 +41,7 @@ class ImageObservationModel:
 
 
 def run_image_observation_model(p: ImageObservationModel, seed: int) -> RunResult:
-    sim = CurveSimulation(magx_min=p.magx_min, magx_max=p.magx_max, magx_step=p.magx_step,
-                          stars_per_bin=p.stars_per_bin, min_pixels=p.min_pixels,
-                          k_sigma=p.k_sigma, match_radius_px=p.match_radius_px,
-                          column_fpn_e=p.column_fpn_e)
+    sim = p.simulation
     measured = image_curves(sim, seed)
     curves = measured.observation_curves()
     analytic = ob.analytic_curves()

@@ -103,7 +103,7 @@ def _best_time(f, repeat: int) -> float:
 def run_kvector_size_timing(p: KvectorSizeTiming, seed: int) -> RunResult:
     setup = thesis_setup("magnitude", PyramidConfig.v03(), m_offset=p.m_offset)
     base = setup.database
-    ident = load_working_subset(setup)
+    ident = _identification_catalogue(setup)
     scenes, _ = ob.simulate(setup.index, setup.observation, jax.random.PRNGKey(seed), p.n_scenes)
     scenes = jax.tree.map(np.asarray, scenes)
     sub = jax.tree.map(lambda x: x[: p.reference_scenes], scenes)
@@ -138,7 +138,7 @@ def run_kvector_size_timing(p: KvectorSizeTiming, seed: int) -> RunResult:
     return RunResult(q, {"kvector_size_timing": rows}, {"fig_5_7": fig})
 
 
-def load_working_subset(setup):
+def _identification_catalogue(setup):
     """The identification catalogue of a ``thesis_setup`` as a ``WorkingCatalog``."""
     db = setup.database
     return WorkingCatalog(catalog="identification catalogue of thesis_setup", epoch=math.nan,
