@@ -21,8 +21,10 @@ import numpy as np
 import photometry as ph
 from photometry.synthetic import as_system
 from startrack_jax.catalog import StarTable
+from startrack_jax.errors import UsageError
 
 from .attitude import trace_of_covariance
+from .checks import count_or_none, positive_finite
 from .fisher import FISHER_CONSTANT, expected_photons
 
 
@@ -223,13 +225,33 @@ def catalog_bound(
         table: stars (``startrack_jax.catalog``).
         magnitude, colour: photometry giving C and T (``colour=None``: T = 5772 K for all).
         diameter, exposure: D [m], t [s].
-        n_brightest: use only the N brightest usable stars in ``magnitude``.
-        t_min, t_max: colour-temperature clamps [K].
+        n_brightest: use only the N brightest usable stars in ``magnitude`` (an integer ≥ 1, or
+            None for all).
+        t_min, t_max: colour-temperature clamps [K], 0 < t_min < t_max.
+
+    Raises:
+        UsageError (a ``ValueError``): a non-positive or non-finite D, t or clamp, an
+            ``n_brightest`` that is not a positive integer, an empty table, or fewer than two
+            usable stars (one star leaves the roll about it undetermined: θ would be infinite).
+        KeyError: the table lacks the band or colour.
     """
+    diameter, exposure = positive_finite(diameter, "diameter"), positive_finite(exposure,
+                                                                               "exposure")
+    t_min, t_max = positive_finite(t_min, "t_min"), positive_finite(t_max, "t_max")
+    if t_min >= t_max:
+        raise UsageError(f"t_min ({t_min:g} K) must be below t_max ({t_max:g} K)")
+    n_brightest = count_or_none(n_brightest, "n_brightest")
+    if len(table) == 0:
+        raise UsageError(f"{table.catalog}: the star table is empty")
     model = StarModel(magnitude, colour, t_min, t_max)
     t, c, usable = star_parameters(table, model)
+    usable &= np.isfinite(table.ra) & np.isfinite(table.dec)
+    n_usable = int(usable.sum())
+    if n_usable < 2:
+        raise UsageError(f"{table.catalog}: {n_usable} of {len(table)} stars usable (finite "
+                         f"{magnitude} and {colour or 'fixed T'}); the bound needs at least 2")
     mag = np.asarray(table.magnitude(magnitude))
-    order = np.argsort(np.where(usable, mag, np.inf), kind="stable")[: int(usable.sum())]
+    order = np.argsort(np.where(usable, mag, np.inf), kind="stable")[:n_usable]
     if n_brightest is not None:
         order = order[:n_brightest]
     r = table.unit_vectors()[order]

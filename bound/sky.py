@@ -13,7 +13,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from startrack_jax.errors import UsageError
+
 from .attitude import trace_of_covariance
+from .checks import count_or_none, finite_in, positive_finite
 
 
 def boresight_frames(
@@ -68,13 +71,36 @@ def fov_bound(
         ra, dec, roll: boresights [rad], broadcastable, shape ``(p,)``.
         fov_deg: full width of the square FOV [deg].
         chunk: pointings per compiled batch (memory ∝ chunk × n).
+
+    A boresight with fewer than two stars in its FOV gets θ = inf (the attitude is not
+    determined there), with its star count beside it.
+
+    Raises:
+        UsageError (a ``ValueError``): ``fov_deg`` not finite in (0, 180], a non-finite
+            boresight or |dec| > π/2, unit vectors not ``(n, 3)`` finite, fisher not ``(n,)``
+            finite and ≥ 0, ``chunk`` not a positive integer.
     """
+    fov_deg = positive_finite(fov_deg, "fov_deg")
+    if fov_deg > 180:
+        raise UsageError(f"fov_deg must be in (0, 180], got {fov_deg!r}")
+    if count_or_none(chunk, "chunk") is None:
+        raise UsageError("chunk must be a positive integer, got None")
+    finite_in(ra, "ra [rad]", -np.inf, np.inf)
+    finite_in(dec, "dec [rad]", -np.pi / 2 - 1e-12, np.pi / 2 + 1e-12)
+    finite_in(roll, "roll [rad]", -np.inf, np.inf)
+    if np.shape(unit_vectors)[-1:] != (3,) or np.ndim(unit_vectors) != 2 or \
+            np.shape(fisher) != np.shape(unit_vectors)[:1]:
+        raise UsageError(f"unit_vectors must be (n, 3) and fisher (n,), got "
+                         f"{np.shape(unit_vectors)} and {np.shape(fisher)}")
+    finite_in(unit_vectors, "unit_vectors", -1.0 - 1e-9, 1.0 + 1e-9)
+    if np.any(np.asarray(fisher) < 0):
+        raise UsageError("fisher must be >= 0")
     frames = boresight_frames(*jnp.broadcast_arrays(jnp.asarray(ra, dtype=float),
                                                     jnp.asarray(dec, dtype=float),
                                                     jnp.asarray(roll, dtype=float)))
     r, f = jnp.asarray(unit_vectors), jnp.asarray(fisher)
     if not bool(jnp.all(jnp.isfinite(f))):
-        raise ValueError("fisher has non-finite entries: drop stars without photometry first")
+        raise UsageError("fisher has non-finite entries: drop stars without photometry first")
     tan_half = jnp.tan(jnp.deg2rad(fov_deg) / 2)
     traces, counts = [], []
     p = frames.shape[0]

@@ -19,6 +19,7 @@ from functools import cache
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .bands import passband, vega_magnitude
@@ -100,7 +101,6 @@ def _log_reference_flux(
     return 0.4 * m_vega + jnp.log10(vega_flux)
 
 
-@jax.jit
 def system_magnitudes(
     system: PhotometricSystem, temperature: Float[ArrayLike, "..."]
 ) -> Float[Array, "... n_bands"]:
@@ -108,12 +108,36 @@ def system_magnitudes(
 
     Args:
         system: the bands.
-        temperature: T [K], any shape. T ≤ 0, infinite or NaN raise at run time
-            (``equinox.error_if``), also under ``jit``.
+        temperature: T [K], any shape. A concrete T ≤ 0, infinite or NaN raises ``ValueError``
+            on the host, before compiled code runs; under a caller's ``jit`` (a traced T) the
+            compiled check (``equinox.error_if``) raises at run time instead.
 
     Returns:
         magnitudes, shape ``temperature.shape + (n_bands,)``.
     """
+    check_temperature(temperature)
+    return _system_magnitudes(system, temperature)
+
+
+def check_temperature(temperature: ArrayLike, name: str = "temperature") -> None:
+    """``ValueError`` unless every entry of a concrete ``temperature`` is finite and > 0 K (a
+    traced value under ``jit`` is left to the compiled check)."""
+    try:
+        t = np.asarray(temperature, dtype=float)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+        return
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number or array of numbers [K], got "
+                         f"{temperature!r}") from None
+    bad = ~(np.isfinite(t) & (t > 0))
+    if bad.any():
+        raise ValueError(f"{name} must be finite and > 0 K; got {t[bad].flat[0]!r} "
+                         f"({int(bad.sum())} of {t.size} values)")
+
+
+@jax.jit
+def _system_magnitudes(system: PhotometricSystem, temperature: Float[ArrayLike, "..."]
+                       ) -> Float[Array, "... n_bands"]:
     t = jnp.asarray(temperature, dtype=system.nodes.dtype)
     t = eqx.error_if(t, ~(jnp.isfinite(t) & (t > 0)), "temperature must be finite and > 0 K")
     exitance = spectral_exitance(system.nodes, t[..., None, None])  # Eq. 7.2
@@ -140,7 +164,8 @@ def blackbody_magnitudes(
     """Black-body surface magnitudes m_BB,X(T), shape ``[..., len(bands)]`` (Eq. 7.5–7.6).
 
     ``bands``: names such as ``("B", "V", "I")``, Passbands, or a ``PhotometricSystem``.
-    One compiled call for the whole batch; systems built from names are cached.
+    One compiled call for the whole batch; systems built from names are cached. A concrete
+    temperature ≤ 0 K, infinite or NaN raises ``ValueError`` before compiled code runs.
     """
     return system_magnitudes(as_system(bands), temperature)
 

@@ -6,7 +6,9 @@ frame, so an observed (tracker-frame) vector b ≈ A @ r for its catalogue vecto
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, Float
 
 
 def estimate_attitude(observed, reference, weights=None) -> np.ndarray:
@@ -37,3 +39,13 @@ def estimate_attitude(observed, reference, weights=None) -> np.ndarray:
     u = u.copy()
     u[..., :, 2] *= d[..., None]
     return u @ vt
+
+
+def wahba_svd(observed: Float[Array, "n 3"], reference: Float[Array, "n 3"],
+              weights: Float[Array, " n"]) -> Float[Array, "3 3"]:
+    """``estimate_attitude`` for one set of vectors in JAX (jit/vmap-able, differentiable):
+    A = U diag(1, 1, det U · det V) Vᵀ of B = Σ wᵢ bᵢ rᵢᵀ = U S Vᵀ, so observed ≈ A @ reference."""
+    m = jnp.einsum("n,ni,nj->ij", weights, observed, reference)
+    u, _, vt = jnp.linalg.svd(m)
+    d = jnp.linalg.det(u) * jnp.linalg.det(vt)
+    return (u.at[:, 2].multiply(d)) @ vt

@@ -3,6 +3,7 @@
     startrack run experiments/<name>.toml [--quick] [--out DIR]
     startrack reproduce [--quick] [--out DIR] [--experiments DIR]
     startrack bound --diameter 0.05 --exposure 0.2 [--fov 20 --ra 0 --dec 90] [--catalog hip2]
+    startrack solve IMAGE... [--fov DEG | --fov-range LO HI] [--json] [--plot DIR]
 """
 
 from __future__ import annotations
@@ -12,8 +13,18 @@ import sys
 import time
 from pathlib import Path
 
+from . import cli_solve
 from .config import load_config, parse_params
-from .results import comparison_rows, format_table, provenance, write_results
+from .errors import UsageError
+from .files import writable_dir
+from .results import (
+    comparison_rows,
+    format_table,
+    place_outputs,
+    provenance,
+    unknown_quantities,
+    write_results,
+)
 
 DEFAULT_EXPERIMENTS = Path("experiments")
 
@@ -21,7 +32,9 @@ DEFAULT_EXPERIMENTS = Path("experiments")
 def run_experiment(path: str | Path, quick: bool = False, out: str | Path = "results") -> dict:
     """Run one config: compute, print the comparison table, write ``out/<name>/``.
 
-    Returns the comparison rows and the path of the result JSON.
+    Returns the comparison rows, the path of the result JSON and the ``[expected]``
+    quantities the run did not compute (typos). Everything that can be checked beforehand is:
+    the config, ``[params]`` with and without ``[quick]``, and that ``out/<name>/`` is writable.
     """
     import matplotlib
 
@@ -30,20 +43,26 @@ def run_experiment(path: str | Path, quick: bool = False, out: str | Path = "res
 
     config = load_config(path)
     if config.kind not in RUNNERS:
-        raise ValueError(f"{path}: unknown kind {config.kind!r}; known {sorted(RUNNERS)}")
+        raise UsageError(f"{path}: unknown kind {config.kind!r}; known {sorted(RUNNERS)}")
     params_cls, runner = RUNNERS[config.kind]
+    parse_params(params_cls, config.params, where=f"{path} [params]")  # even if [quick] overrides
     resolved = config.resolved_params(quick)
     params = parse_params(params_cls, resolved, where=str(path))
+    params = place_outputs(params, Path(out), str(path))  # checkpoint folders under --out
+    out_dir = writable_dir(Path(out) / config.name)  # before computing, not after
     start = time.perf_counter()
     result = runner(params, config.seed)
     elapsed = time.perf_counter() - start
     rows = comparison_rows(config, result)
+    unknown = unknown_quantities(config, result)
     print(f"\n== {config.name}: {config.reproduces}{'  (quick)' if quick else ''}")
     print(format_table(rows))
     prov = provenance(config, resolved, quick) | {"run_seconds": elapsed}
-    json_path = write_results(Path(out) / config.name, rows, result, prov)
+    json_path = write_results(out_dir, rows, result, prov)
     print(f"-> {json_path}  ({elapsed:.1f} s)")
-    return dict(rows=rows, json=json_path)
+    for message in unknown:
+        print(f"startrack: error: {message}", file=sys.stderr)
+    return dict(rows=rows, json=json_path, unknown=unknown)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -72,29 +91,42 @@ def main(argv: list[str] | None = None) -> int:
     bnd.add_argument("--roll", type=float, default=0.0, help="roll about the boresight [deg]")
     bnd.add_argument("--t-min", type=float, default=2000.0, help="temperature clamp [K]")
     bnd.add_argument("--t-max", type=float, default=30000.0, help="temperature clamp [K]")
+    cli_solve.add_parser(sub)
     args = parser.parse_args(argv)
 
     try:
         if args.command == "bound":
             return _bound(args)
+        if args.command == "solve":
+            return cli_solve.run(args)
         if args.command == "run":
-            run_experiment(args.config, args.quick, args.out)
-            return 0
+            return 2 if run_experiment(args.config, args.quick, args.out)["unknown"] else 0
         configs = sorted(Path(args.experiments).glob("*.toml"))
         if not configs:
             print(f"no experiment configs in {args.experiments}", file=sys.stderr)
             return 2
-        disagree = []
+        disagree, unknown = [], 0
         for path in configs:
-            rows = run_experiment(path, args.quick, args.out)["rows"]
+            done = run_experiment(path, args.quick, args.out)
+            rows, unknown = done["rows"], unknown + len(done["unknown"])
             disagree += [f"{path.stem}: {r['quantity']}" for r in rows if r["agrees"] is False]
         print(f"\n{len(configs)} experiments; {len(disagree)} thesis values outside tolerance")
         for d in disagree:
             print(f"  {d}")
-        return 0
-    except ValueError as err:
-        print(f"startrack: error: {err}", file=sys.stderr)
+        return 2 if unknown else 0
+    except _USER_ERRORS as err:  # a user's mistake: one line, no traceback (a bug keeps its)
+        print(f"startrack: error: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("startrack: interrupted (finished checkpoint chunks are kept)", file=sys.stderr)
+        return 130
+
+
+# What main reports as one line with exit status 2: validation failures (UsageError, raised by
+# the config parser, the catalogue readers, the checkpoint loader, the argument checks) and the
+# operating system's refusals for the paths the user named.
+_USER_ERRORS = (UsageError, FileNotFoundError, PermissionError, IsADirectoryError,
+                NotADirectoryError)
 
 
 _CATALOG_PHOTOMETRY = {"hip2": ("V", "B-V"), "hip_main": ("V", "B-V"), "gaia": ("G", "none"),
@@ -109,25 +141,22 @@ def _bound(args: argparse.Namespace) -> int:
 
     from .catalog import catalog_chunks
 
-    if args.diameter <= 0 or args.exposure <= 0:
-        raise ValueError("--diameter and --exposure must be positive")
-    if args.catalog not in _CATALOG_PHOTOMETRY:
-        raise ValueError(f"unknown catalogue {args.catalog!r}")
-    mag_default, colour_default = _CATALOG_PHOTOMETRY[args.catalog]
-    magnitude = args.magnitude or mag_default
-    colour_arg = args.colour or colour_default
-    colour = None if colour_arg.lower() == "none" else tuple(colour_arg.split("-"))
-    if colour is not None and len(colour) != 2:
-        raise ValueError(f"--colour must look like B-V, got {colour_arg!r}")
+    magnitude, colour, colour_arg = _check_bound_args(args)
     model = bound.StarModel(magnitude, colour, args.t_min, args.t_max)
     vectors, fisher, used, total = [], [], 0, 0
     for chunk in catalog_chunks(args.catalog, args.path):
-        t, c, ok = bound.star_parameters(chunk, model)
+        try:
+            t, c, ok = bound.star_parameters(chunk, model)
+        except KeyError as err:  # the catalogue lacks the band or colour asked for
+            raise UsageError(f"--magnitude/--colour: {err.args[0]}") from None
         total += len(chunk)
         used += int(ok.sum())
         vectors.append(chunk.unit_vectors()[ok])
         fisher.append(np.asarray(bound.centroid_fisher(t[ok], c[ok], args.diameter,
                                                        args.exposure)))
+    if used == 0:
+        raise UsageError(f"catalogue {args.catalog}: none of its {total} stars has a finite "
+                         f"{magnitude} magnitude and {colour_arg} colour")
     r, f = np.concatenate(vectors), np.concatenate(fisher)
     if args.fov is None:
         theta = float(bound.theta_rms(bound.attitude_fisher(r, f)))
@@ -137,6 +166,9 @@ def _bound(args: argparse.Namespace) -> int:
                                 np.deg2rad(args.roll))
         theta, where = float(th[0]), (f"{args.fov:g}° square FOV at RA {args.ra:g}°, "
                                       f"Dec {args.dec:g}°: {int(n[0])} stars")
+        if not np.isfinite(theta):
+            raise UsageError(f"{where}: too few stars to determine an attitude "
+                             "(θ_rms,min is unbounded); widen --fov or point elsewhere")
     g = theta * args.diameter**2 * args.exposure**0.5  # Eq. 7.23
     print(f"catalogue {args.catalog}: {used} of {total} stars usable "
           f"({magnitude}, {colour_arg}; T clamped to {args.t_min:g}-{args.t_max:g} K)")
@@ -145,6 +177,51 @@ def _bound(args: argparse.Namespace) -> int:
     print(f"theta_rms,min = {theta:.4g} rad = {np.rad2deg(theta) * 3600:.4g} arcsec")
     print(f"G = theta D^2 t^1/2 = {g:.4g} rad m^2 s^1/2")
     return 0
+
+
+def _check_bound_args(args: argparse.Namespace) -> tuple[str, tuple[str, str] | None, str]:
+    """Refuse bad ``startrack bound`` arguments before any catalogue is read; return
+    (magnitude band, colour pair or None, colour as given)."""
+    import math
+
+    import photometry as ph
+
+    def finite(name: str, lo: float, hi: float, open_lo: bool = False) -> None:
+        x = getattr(args, name.lstrip("-").replace("-", "_"))
+        if not (math.isfinite(x) and (x > lo if open_lo else x >= lo) and x <= hi):
+            bracket = "(" if open_lo else "["
+            raise UsageError(f"{name} must be a number in {bracket}{lo:g}, {hi:g}], got {x!r}")
+
+    finite("--diameter", 0, 1e3, open_lo=True)
+    finite("--exposure", 0, 1e6, open_lo=True)
+    finite("--ra", 0, 360)
+    finite("--dec", -90, 90)
+    finite("--roll", -360, 360)
+    finite("--t-min", 0, 1e6, open_lo=True)
+    finite("--t-max", 0, 1e6, open_lo=True)
+    if args.fov is not None:
+        finite("--fov", 0, 180, open_lo=True)
+    if args.t_min >= args.t_max:
+        raise UsageError(f"--t-min ({args.t_min:g} K) must be below --t-max ({args.t_max:g} K)")
+    if args.catalog not in _CATALOG_PHOTOMETRY:
+        raise UsageError(f"unknown catalogue {args.catalog!r}; known "
+                         f"{', '.join(_CATALOG_PHOTOMETRY)}")
+    if args.path is not None and args.catalog != "2mass":
+        for part in args.path.split(","):
+            if not Path(part).is_file():
+                raise UsageError(f"--path {part!r}: no such file")
+    mag_default, colour_default = _CATALOG_PHOTOMETRY[args.catalog]
+    magnitude = args.magnitude or mag_default
+    colour_arg = args.colour or colour_default
+    colour = None if colour_arg.lower() == "none" else tuple(colour_arg.split("-"))
+    if colour is not None and (len(colour) != 2 or not all(colour)):
+        raise UsageError(f"--colour must look like B-V, got {colour_arg!r}")
+    known = set(ph.band_names())
+    for band in (magnitude, *(colour or ())):
+        if band not in known:
+            raise UsageError(f"unknown band {band!r} (in --magnitude/--colour); known "
+                             f"{', '.join(sorted(known))}")
+    return magnitude, colour, colour_arg
 
 
 if __name__ == "__main__":

@@ -23,6 +23,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
+from .errors import UsageError
+from .files import plain_name
+
 T = TypeVar("T")
 
 
@@ -72,50 +75,92 @@ class ExperimentConfig:
         return out
 
 
+class ConfigError(UsageError):
+    """A config file that is missing, malformed, or holds a value of the wrong type or range."""
+
+
+def _check(ok: bool, message: str) -> None:
+    if not ok:
+        raise ConfigError(message)
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
+def _finite(x: Any, where: str) -> float:
+    _check(_is_number(x) and math.isfinite(x), f"{where} must be a finite number, got {x!r}")
+    return float(x)
+
+
+def _table(data: dict, key: str, path: Path) -> dict:
+    value = data.get(key, {})
+    _check(isinstance(value, dict), f"{path}: [{key}] must be a table, got {value!r}")
+    return value
+
+
+def _expected(path: Path, quantity: str, entry: Any) -> Expected:
+    where = f"{path}: [expected] {quantity!r}"
+    _check(isinstance(entry, dict) and "value" in entry and "tol" in entry,
+           f"{where} needs {{ value = ..., tol = ... }}")
+    bad = set(entry) - {"value", "tol", "rel", "note", "log"}
+    _check(not bad, f"{where} has unknown keys {sorted(bad)}")
+    value, tol = _finite(entry["value"], f"{where} value"), _finite(entry["tol"], f"{where} tol")
+    _check(tol >= 0, f"{where} tol must be >= 0, got {tol!r}")
+    flags = {}
+    for key in ("rel", "log"):
+        flag = entry.get(key, False)
+        _check(isinstance(flag, bool), f"{where} {key} must be true or false, got {flag!r}")
+        flags[key] = flag
+    _check(not (flags["rel"] and flags["log"]), f"{where}: rel and log exclude each other")
+    note = entry.get("note", "")
+    _check(isinstance(note, str), f"{where} note must be a string, got {note!r}")
+    return Expected(quantity, value, tol, flags["rel"], note, flags["log"])
+
+
 def load_config(path: str | Path) -> ExperimentConfig:
-    """Parse and validate an experiment TOML file.
+    """Parse and validate an experiment TOML file. Nothing is coerced: every value must have
+    its type (``rel = "false"``, ``seed = 1.9`` or a list where a number belongs are errors).
 
     Raises:
-        ValueError: with the file name on a missing table or key, an unknown key, a ``[quick]``
-            key absent from ``[params]``, or a malformed ``[expected]`` entry.
+        ConfigError (a ``ValueError``): with the file name on an unreadable file, invalid TOML,
+            a missing table or key, an unknown key, a ``[quick]`` key absent from ``[params]``,
+            a ``name`` that is not a plain file name, a seed that is not an integer in
+            [0, 2⁶³), or a malformed ``[expected]`` entry.
     """
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read config: {err.strerror or err}") from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
     except tomllib.TOMLDecodeError as err:
-        raise ValueError(f"{path}: invalid TOML: {err}") from None
+        raise ConfigError(f"{path}: invalid TOML: {err}") from None
     unknown = set(data) - {"experiment", "params", "quick", "expected"}
-    if unknown:
-        raise ValueError(f"{path}: unknown tables {sorted(unknown)}")
+    _check(not unknown, f"{path}: unknown tables {sorted(unknown)}")
     exp = data.get("experiment")
-    if not isinstance(exp, dict):
-        raise ValueError(f"{path}: missing [experiment] table")
+    _check(isinstance(exp, dict), f"{path}: missing [experiment] table")
     for key in ("name", "kind", "reproduces"):
-        if not isinstance(exp.get(key), str):
-            raise ValueError(f"{path}: [experiment] needs a string '{key}'")
+        _check(isinstance(exp.get(key), str), f"{path}: [experiment] needs a string '{key}'")
     extra = set(exp) - {"name", "kind", "reproduces", "description", "seed"}
-    if extra:
-        raise ValueError(f"{path}: unknown [experiment] keys {sorted(extra)}")
-    params = data.get("params", {})
-    quick = data.get("quick", {})
+    _check(not extra, f"{path}: unknown [experiment] keys {sorted(extra)}")
+    try:
+        plain_name(exp["name"], "[experiment] name")
+    except UsageError as err:
+        raise ConfigError(f"{path}: {err}") from None
+    description = exp.get("description", "")
+    _check(isinstance(description, str), f"{path}: [experiment] description must be a string")
+    seed = exp.get("seed", 0)
+    _check(isinstance(seed, int) and not isinstance(seed, bool) and 0 <= seed < 2**63,
+           f"{path}: [experiment] seed must be an integer in [0, 2^63), got {seed!r}")
+    params, quick = _table(data, "params", path), _table(data, "quick", path)
     stray = set(quick) - set(params)
-    if stray:
-        raise ValueError(f"{path}: [quick] overrides keys not in [params]: {sorted(stray)}")
-    expected = []
-    for quantity, entry in data.get("expected", {}).items():
-        if not isinstance(entry, dict) or "value" not in entry or "tol" not in entry:
-            raise ValueError(f"{path}: [expected] {quantity} needs {{ value = ..., tol = ... }}")
-        bad = set(entry) - {"value", "tol", "rel", "note", "log"}
-        if bad:
-            raise ValueError(f"{path}: [expected] {quantity} has unknown keys {sorted(bad)}")
-        expected.append(
-            Expected(quantity, float(entry["value"]), float(entry["tol"]),
-                     bool(entry.get("rel", False)), str(entry.get("note", "")),
-                     bool(entry.get("log", False)))
-        )
+    _check(not stray, f"{path}: [quick] overrides keys not in [params]: {sorted(stray)}")
+    expected = [_expected(path, q, e) for q, e in _table(data, "expected", path).items()]
     return ExperimentConfig(
         name=exp["name"], kind=exp["kind"], reproduces=exp["reproduces"],
-        description=str(exp.get("description", "")), seed=int(exp.get("seed", 0)),
+        description=description, seed=seed,
         params=types.MappingProxyType(params), quick=types.MappingProxyType(quick),
         expected=tuple(expected), path=str(path),
     )
@@ -124,13 +169,18 @@ def load_config(path: str | Path) -> ExperimentConfig:
 def parse_params(cls: type[T], params: Mapping[str, Any], where: str = "") -> T:
     """Build the frozen parameter dataclass ``cls`` from a mapping, strictly.
 
-    Unknown keys, missing required keys and values of the wrong type raise ``ValueError``.
-    Lists become tuples (so the dataclass stays hashable); ints are accepted for floats.
+    Unknown keys, missing required keys, values of the wrong type and non-finite numbers raise
+    ``ConfigError``; so does a ``ValueError`` of the dataclass' own checks (``__post_init__``).
+    Lists become tuples (so the dataclass stays hashable); ints are accepted for floats, nothing
+    else is converted (no bool for int, no float for int, no scalar for a list).
     """
+    if not isinstance(params, Mapping):
+        raise ConfigError(f"{where} must be a table, got {params!r}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = set(params) - set(fields)
     if unknown:
-        raise ValueError(f"{where}: unknown parameters {sorted(unknown)}; known {sorted(fields)}")
+        raise ConfigError(f"{where}: unknown parameters {sorted(unknown)}; known "
+                          f"{sorted(fields)}")
     hints = typing.get_type_hints(cls)
     values = {}
     for name, value in params.items():
@@ -141,32 +191,54 @@ def parse_params(cls: type[T], params: Mapping[str, Any], where: str = "") -> T:
         and f.default_factory is dataclasses.MISSING
     ]
     if missing:
-        raise ValueError(f"{where}: missing parameters {missing}")
-    return cls(**values)
+        raise ConfigError(f"{where}: missing parameters {missing}")
+    try:
+        return cls(**values)
+    except ConfigError:
+        raise
+    except ValueError as err:
+        raise ConfigError(f"{where}: {err}") from None
 
 
 def _coerce(value: Any, hint: Any, where: str) -> Any:
     if dataclasses.is_dataclass(hint):
         if not isinstance(value, Mapping):
-            raise ValueError(f"{where} must be a table")
+            raise ConfigError(f"{where} must be a table, got {value!r}")
         return parse_params(hint, value, where)
     origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        for arm in typing.get_args(hint):
+            if arm is type(None) and value is None:
+                return None
+            try:
+                return _coerce(value, arm, where)
+            except ConfigError:
+                continue
+        raise ConfigError(f"{where} must be {hint}, got {value!r}")
     if origin is tuple:
         if not isinstance(value, list | tuple):
-            raise ValueError(f"{where} must be a list")
+            raise ConfigError(f"{where} must be a list, got {value!r}")
         args = typing.get_args(hint)
         inner = args[0] if len(args) == 2 and args[1] is Ellipsis else None
         if inner is None:
             if len(args) != len(value):
-                raise ValueError(f"{where} must have {len(args)} entries")
+                raise ConfigError(f"{where} must have {len(args)} entries, got {value!r}")
             return tuple(_coerce(v, a, where) for v, a in zip(value, args, strict=True))
         return tuple(_coerce(v, inner, where) for v in value)
+    if origin is dict:
+        key_hint, value_hint = typing.get_args(hint)
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{where} must be a table, got {value!r}")
+        return {_coerce(k, key_hint, where): _coerce(v, value_hint, f"{where}[{k!r}]")
+                for k, v in value.items()}
     if hint is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ValueError(f"{where} must be a number, got {value!r}")
+        if not _is_number(value) or not math.isfinite(value):
+            raise ConfigError(f"{where} must be a number (finite), got {value!r}")
+        if isinstance(value, int) and float(value) != value:
+            raise ConfigError(f"{where}: the integer {value} has no exact float value")
         return float(value)
     if hint in (int, str, bool):
         if not isinstance(value, hint) or (hint is int and isinstance(value, bool)):
-            raise ValueError(f"{where} must be {hint.__name__}, got {value!r}")
+            raise ConfigError(f"{where} must be {hint.__name__}, got {value!r}")
         return value
     return value

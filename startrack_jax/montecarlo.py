@@ -2,11 +2,13 @@
 
 A run is the scenes 0 … n − 1 of ``observe.simulate`` under one PRNG key, each identified and
 scored. Scores are integer counts per chunk of scenes, written to ``out_dir`` as one small JSON
-per chunk (atomic: tmp + rename) next to a manifest holding the run's fingerprint; a later call
-with the same setup and seed reuses every chunk on disk, so an interrupted run resumes and a
-finished one extends to more scenes. Counts of different chunks simply add. The fingerprint
-covers the setup's data, the seed and the source of the simulator and identifier modules, so a
-chunk of another run (or of edited code) is never mixed in.
+per chunk (atomic, checksummed: ``checkpoints``) next to a manifest holding the run's
+fingerprint; a later call with the same setup and seed reuses every chunk on disk, so an
+interrupted run resumes and a finished one extends to more scenes. Counts of different chunks
+simply add. The fingerprint covers the setup's data, the seed and the source of every project
+module this one and the identifier import (``checkpoints.source_fingerprint``), so a chunk of
+another run (or of edited code, the scoring here included) is never mixed in; a chunk that fails
+its checks stops the run with its name; a lock keeps two runs out of one folder.
 
 Independence of the chunking: scene i depends on (seed, i) only (``observe``), but XLA may
 vectorise batches of different sizes differently (last-bit differences, which can flip a
@@ -29,13 +31,11 @@ of identified scenes has logarithmic bins (``HIST_EDGES_ARCSEC``).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import hashlib
-import json
 import math
-import os
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -48,13 +48,25 @@ from tqdm import tqdm
 
 from . import observe as ob
 from .catalog import StarTable, load_hipparcos2, merge_close_stars
+from .checkpoints import CheckpointError as CheckpointError  # re-exported
+from .checkpoints import (
+    chunk_name,
+    chunk_payload,
+    folder_lock,
+    load_chunk,
+    open_folder,
+    source_fingerprint,
+    write_chunk,
+)
+from .checkpoints import plan as _plan
+from .errors import UsageError
 from .starid.pairs import PairDatabase, build_database
 from .starid.pyramid import identify
 from .starid.reference import PyramidConfig, Status
 
 ARCSEC_PER_RAD = 180 * 3600 / math.pi
 NAS_PER_ARCSEC = 10**9  # integer unit of the error sums (nano-arcsecond)
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: chunks carry a sha256; source-derived fingerprint
 # [0, 0.1″), then 10 bins per decade from 0.1″ to 10⁶″ (Eq. 4.8 never exceeds 2 rad ≈ 4.1e5″)
 HIST_EDGES_ARCSEC = np.concatenate([[0.0], np.logspace(-1, 6, 71)])
 
@@ -141,8 +153,8 @@ class MonteCarloSetup:
                  str(self.database.min_sep_deg), str(self.database.fov_deg),
                  str(self.database.kvector.size)]
         h.update("\n".join(parts).encode())
-        for mod in _CODE_MODULES + (getattr(self.identifier, "__module__", None),):
-            h.update(_source_hash(mod).encode())  # chunks of other code never mix
+        roots = (__name__, getattr(self.identifier, "__module__", None) or __name__)
+        h.update(source_fingerprint(roots).encode())  # chunks of other code never mix
         for a in (curves.detection, curves.centroid_sigma_px, curves.magnitude_sigma,
                   curves.magnitude_bias, self.index.vectors, self.index.magnitudes,
                   self.index.colours, self.index.ids, self.database.vectors,
@@ -150,21 +162,6 @@ class MonteCarloSetup:
                   self.id_map):
             h.update(np.ascontiguousarray(np.asarray(a)).tobytes())
         return h.hexdigest()
-
-
-_CODE_MODULES = ("startrack_jax.observe", "startrack_jax.geometry", "startrack_jax.attitude",
-                 "startrack_jax.starid.reference", "startrack_jax.starid.kernels",
-                 "startrack_jax.starid.kvector", "startrack_jax.starid.pairs",
-                 "startrack_jax.starid.pyramid")
-
-
-def _source_hash(module: str | None) -> str:
-    """sha256 of a module's source file ("" if it has none)."""
-    mod = sys.modules.get(module or "")
-    path = getattr(mod, "__file__", None)
-    if not path or not os.path.exists(path):
-        return ""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 @functools.lru_cache(maxsize=4)
@@ -367,40 +364,6 @@ class MonteCarloResult:
         }
 
 
-def _write_json(path: Path, payload: dict) -> None:
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps(payload))
-    os.replace(tmp, path)  # atomic: a chunk file is complete or absent
-
-
-def _chunk_name(start: int, stop: int) -> str:
-    return f"chunk_{start:010d}_{stop:010d}.json"
-
-
-def _plan(existing: dict[tuple[int, int], Path], n: int, chunk: int
-          ) -> list[tuple[int, int, Path | None]]:
-    """Non-overlapping cover of [0, n): chunks on disk where one starts at the current scene
-    (the longest that ends ≤ n), else a new chunk up to the next multiple of ``chunk``, the
-    next chunk on disk or n."""
-    by_start: dict[int, tuple[int, Path]] = {}
-    for (s, e), p in existing.items():
-        if e <= n and (s not in by_start or e > by_start[s][0]):
-            by_start[s] = (e, p)
-    starts = sorted(by_start)
-    plan, pos = [], 0
-    while pos < n:
-        if pos in by_start:
-            e, p = by_start[pos]
-            plan.append((pos, e, p))
-            pos = e
-            continue
-        nxt = next((s for s in starts if s > pos), n)
-        stop = min(nxt, (pos // chunk + 1) * chunk, n)
-        plan.append((pos, stop, None))
-        pos = stop
-    return plan
-
-
 def run_monte_carlo(setup: MonteCarloSetup, n_scenes: int, seed: int, chunk: int = 1000,
                     out_dir: str | Path | None = None, progress: bool = True,
                     max_chunks: int | None = None) -> MonteCarloResult:
@@ -417,32 +380,34 @@ def run_monte_carlo(setup: MonteCarloSetup, n_scenes: int, seed: int, chunk: int
             then covers only the chunks done, ``n_scenes`` is their scene count).
 
     Raises:
-        ValueError: if ``out_dir`` holds a run with another setup or seed.
+        UsageError (a ``ValueError``): ``n_scenes``, ``chunk``, ``seed`` or ``max_chunks`` not
+            integers in range.
+        CheckpointError (a ``UsageError``): ``out_dir`` holds a run with another setup or
+            seed, is used by another run at the same time (lock), or holds a chunk that fails
+            its checks (``checkpoints.load_chunk``; the run stops, naming the file).
     """
-    if n_scenes < 0 or chunk < 1:
-        raise ValueError("n_scenes must be >= 0 and chunk >= 1")
+    for name, value, lo in (("n_scenes", n_scenes, 0), ("chunk", chunk, 1), ("seed", seed, 0),
+                            ("max_chunks", 0 if max_chunks is None else max_chunks, 0)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lo:
+            raise UsageError(f"{name} must be an integer >= {lo}, got {value!r}")
     fp = setup.fingerprint(seed)
-    existing: dict[tuple[int, int], Path] = {}
     out = None if out_dir is None else Path(out_dir)
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        manifest = out / "manifest.json"
-        if manifest.exists():
-            old = json.loads(manifest.read_text())
-            if old.get("fingerprint") != fp:
-                raise ValueError(f"{out} holds a Monte Carlo run with another setup or seed "
-                                 f"({old.get('label', '')!r}, seed {old.get('seed')})")
-        else:
-            _write_json(manifest, dict(fingerprint=fp, seed=int(seed), label=setup.label,
-                                       format=FORMAT_VERSION, pyramid=repr(setup.pyramid),
-                                       observation=repr(dataclasses.replace(
-                                           setup.observation, curves=None)),
-                                       edges_arcsec=HIST_EDGES_ARCSEC.tolist()))
-        for p in out.glob("chunk_*.json"):
-            parts = p.stem.split("_")
-            if len(parts) == 3 and parts[1].isdigit() and parts[2].isdigit():
-                existing[(int(parts[1]), int(parts[2]))] = p
-    plan = _plan(existing, n_scenes, chunk)
+    with contextlib.ExitStack() as stack:
+        existing: dict[tuple[int, int], Path] = {}
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            stack.enter_context(folder_lock(out))
+            existing = open_folder(out, fp, dict(
+                seed=int(seed), label=setup.label, format=FORMAT_VERSION,
+                pyramid=repr(setup.pyramid),
+                observation=repr(dataclasses.replace(setup.observation, curves=None)),
+                edges_arcsec=HIST_EDGES_ARCSEC.tolist()))
+        return _run_plan(setup, seed, fp, _plan(existing, n_scenes, chunk), n_scenes, chunk,
+                         out, progress, max_chunks)
+
+
+def _run_plan(setup: MonteCarloSetup, seed: int, fp: str, plan, n_scenes: int, chunk: int,
+              out: Path | None, progress: bool, max_chunks: int | None) -> MonteCarloResult:
     key = jax.random.PRNGKey(seed)
     todo = sum(e - s for s, e, p in plan if p is None)
     if todo:  # compile the simulator and identifier outside the timed chunks
@@ -458,11 +423,7 @@ def run_monte_carlo(setup: MonteCarloSetup, n_scenes: int, seed: int, chunk: int
     try:
         for s, e, p in plan:
             if p is not None:
-                data = json.loads(p.read_text())
-                if data.get("fingerprint") != fp or (data["start"], data["stop"]) != (s, e):
-                    raise ValueError(f"{p} does not belong to this run")
-                c, h, dt = data["counts"], np.asarray(data["histogram"], np.int64), \
-                    data["seconds"]
+                c, h, dt = load_chunk(p, fp, s, e, COUNT_KEYS, len(hist))
             else:
                 if max_chunks is not None and new_chunks >= max_chunks:
                     break
@@ -470,9 +431,7 @@ def run_monte_carlo(setup: MonteCarloSetup, n_scenes: int, seed: int, chunk: int
                 c, h = run_chunk(setup, key, s, e)
                 dt = time.perf_counter() - t0
                 if out is not None:
-                    _write_json(out / _chunk_name(s, e), dict(
-                        fingerprint=fp, start=s, stop=e, counts=c, histogram=h.tolist(),
-                        seconds=dt))
+                    write_chunk(out / chunk_name(s, e), chunk_payload(fp, s, e, c, h, dt))
                 computed += e - s
                 new_chunks += 1
                 bar.update(e - s)

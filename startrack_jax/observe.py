@@ -41,6 +41,7 @@ from jaxtyping import Array, Float
 from scipy.spatial import cKDTree
 
 from .catalog import StarTable
+from .errors import UsageError
 from .geometry import random_rotations
 
 ARCSEC = math.pi / (180 * 3600)
@@ -232,19 +233,40 @@ class Scenes(eqx.Module):
 
     @classmethod
     def from_arrays(cls, vectors, magnitudes, mask, colours=None) -> Scenes:
-        """Scenes from user arrays (e.g. real centroids converted to unit vectors)."""
-        v = jnp.asarray(vectors, dtype=float)
-        m = jnp.asarray(magnitudes, dtype=float)
-        mask = jnp.asarray(mask, dtype=bool)
+        """Scenes from user arrays (e.g. real centroids converted to unit vectors).
+
+        Where ``mask`` is True, vectors must be finite unit vectors (|‖v‖ − 1| ≤ 1e-9) and
+        magnitudes and colours NaN (unknown) or finite, never ±inf. Masked entries are not
+        checked: their values are never read (``starid.reference``).
+
+        Raises:
+            UsageError (a ``ValueError``): wrong shapes, a mask that is not boolean (0/1), or
+                a bad value where mask is True; the message names the first (scene, entry).
+        """
+        v = np.asarray(vectors, dtype=float)
+        m = np.asarray(magnitudes, dtype=float)
+        raw = np.asarray(mask)
+        if raw.dtype != bool and not (raw.dtype.kind in "iuf" and np.all((raw == 0) | (raw == 1))):
+            raise UsageError("mask must be boolean (True for real entries)")
+        mask = raw.astype(bool)
         if v.ndim != 3 or v.shape[-1] != 3 or m.shape != v.shape[:2] or mask.shape != m.shape:
-            raise ValueError("need vectors (B, n, 3), magnitudes (B, n), mask (B, n)")
-        c = jnp.zeros(m.shape + (0,)) if colours is None else jnp.asarray(colours, dtype=float)
-        if c.shape[:2] != m.shape:
-            raise ValueError("colours must be (B, n, k)")
-        norms = jnp.linalg.norm(v, axis=-1)
-        if bool(jnp.any(mask & (jnp.abs(norms - 1) > 1e-9))):
-            raise ValueError("vectors must be unit vectors where mask is True")
-        return cls(v, m, c, mask)
+            raise UsageError("need vectors (B, n, 3), magnitudes (B, n), mask (B, n), got "
+                             f"{v.shape}, {m.shape}, {mask.shape}")
+        c = np.zeros(m.shape + (0,)) if colours is None else np.asarray(colours, dtype=float)
+        if c.ndim != 3 or c.shape[:2] != m.shape:
+            raise UsageError(f"colours must be (B, n, k) with (B, n) = {m.shape}, got {c.shape}")
+        with np.errstate(invalid="ignore", over="ignore"):
+            norms = np.linalg.norm(v, axis=-1)
+        checks = ((~np.all(np.isfinite(v), axis=-1), "vectors must be finite"),
+                  (~(np.abs(norms - 1) <= 1e-9), "vectors must be unit vectors"),
+                  (np.isinf(m), "magnitudes must be finite or NaN (unknown)"),
+                  (np.any(np.isinf(c), axis=-1), "colours must be finite or NaN (unknown)"))
+        for bad, what in checks:
+            at = np.argwhere(mask & bad)
+            if len(at):
+                raise UsageError(f"{what} where mask is True: scene {at[0][0]}, entry "
+                                 f"{at[0][1]} ({len(at)} such entries)")
+        return cls(jnp.asarray(v), jnp.asarray(m), jnp.asarray(c), jnp.asarray(mask))
 
 
 class Truth(eqx.Module):
@@ -714,6 +736,10 @@ def _simulate_batch(index, curves, config, key, start, n, attitudes):
     return Scenes(vec, mag, col, mask), Truth(ids, attitudes, n_det, trunc)
 
 
+# Scenes one ``simulate`` call may build (all held at once, ~3.7 kB each: ~3.7 GB at this size).
+MAX_SCENES_PER_CALL = 1_000_000
+
+
 def simulate(index: SkyIndex, config: ObservationConfig, key: jax.Array, n_scenes: int,
              attitudes: Float[Array, "B 3 3"] | None = None, start: int = 0,
              ) -> tuple[Scenes, Truth]:
@@ -723,13 +749,30 @@ def simulate(index: SkyIndex, config: ObservationConfig, key: jax.Array, n_scene
         index: ``build_sky_index(catalogue, config)``.
         config: static configuration.
         key: the run's PRNG key.
-        n_scenes: batch size.
+        n_scenes: batch size, an integer in [0, ``MAX_SCENES_PER_CALL``] (all scenes of a call
+            are held at once, ~3.7 kB each: for more, run ``montecarlo.run_monte_carlo``, which
+            streams aligned blocks and checkpoints them).
         attitudes: optional true attitudes ``(n_scenes, 3, 3)``; default uniform on SO(3).
-        start: index of the first scene (chunked runs give identical scenes).
+        start: index of the first scene (chunked runs give identical scenes), an integer ≥ 0.
 
     Returns:
         ``(scenes, truth)``.
+
+    Raises:
+        UsageError (a ``ValueError``): ``n_scenes`` or ``start`` not an integer in range, or
+            ``attitudes`` not of shape ``(n_scenes, 3, 3)``.
     """
+    for name, value in (("n_scenes", n_scenes), ("start", start)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+            raise UsageError(f"{name} must be an integer >= 0, got {value!r}")
+    if n_scenes > MAX_SCENES_PER_CALL:
+        raise UsageError(f"n_scenes = {n_scenes} exceeds {MAX_SCENES_PER_CALL} scenes per "
+                         "simulate call (all are held in memory at once): use "
+                         "montecarlo.run_monte_carlo, which streams them in chunks")
+    if attitudes is not None and np.shape(attitudes) != (n_scenes, 3, 3):
+        raise UsageError(f"attitudes must have shape ({n_scenes}, 3, 3), got "
+                         f"{np.shape(attitudes)}")
+    n_scenes, start = int(n_scenes), int(start)
     curves = config.curves or _default_curves()
     static_cfg = ObservationConfig(config.fov_deg, config.resolution, config.m_offset,
                                    config.n_max, config.in_fov_max, config.order,

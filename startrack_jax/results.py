@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from .config import ExperimentConfig
+from .files import atomic_write, atomic_writer
 
 _PACKAGES = ("startrack-jax", "jax", "jaxlib", "numpy", "scipy", "astropy", "equinox",
              "optimistix", "interpax")
@@ -36,7 +37,8 @@ def comparison_rows(config: ExperimentConfig, result: RunResult) -> list[dict[st
         ours = result.quantities.get(e.quantity)
         if ours is None:
             rows.append(dict(quantity=e.quantity, thesis=e.value, ours=None, diff=None,
-                             ratio=None, agrees=False, note="not computed"))
+                             ratio=None, agrees=False,
+                             note="not computed: unknown quantity (typo in [expected]?)"))
             continue
         rows.append(dict(
             quantity=e.quantity, thesis=e.value, ours=ours, diff=ours - e.value,
@@ -47,6 +49,42 @@ def comparison_rows(config: ExperimentConfig, result: RunResult) -> list[dict[st
             rows.append(dict(quantity=name, thesis=None, ours=ours, diff=None, ratio=None,
                              agrees=None, note=""))
     return rows
+
+
+def unknown_quantities(config: ExperimentConfig, result: RunResult) -> list[str]:
+    """A message for each ``[expected]`` quantity the run did not compute (a typo in the config,
+    or a runner that lost a quantity), with the closest computed names."""
+    import difflib
+
+    out = []
+    for e in config.expected:
+        if e.quantity not in result.quantities:
+            close = difflib.get_close_matches(e.quantity, list(result.quantities), n=2)
+            hint = f"; did you mean {' or '.join(map(repr, close))}?" if close else ""
+            out.append(f"{config.path}: [expected] {e.quantity!r} is not a quantity the "
+                       f"{config.kind!r} runner computed{hint}")
+    return out
+
+
+def place_outputs(params: Any, out: Path, where: str) -> Any:
+    """``params`` with every folder it writes moved under the run's ``--out`` folder: a
+    non-empty ``checkpoint_dir`` must be a relative path and becomes ``out/checkpoint_dir``;
+    an ``output_root`` field is set to ``out`` (for runners that read other configs'
+    checkpoints). Raises ``UsageError`` for an absolute or escaping ``checkpoint_dir``."""
+    import dataclasses
+
+    from .files import under
+
+    if not dataclasses.is_dataclass(params):
+        return params
+    names = {f.name for f in dataclasses.fields(params)}
+    changes: dict[str, str] = {}
+    if "checkpoint_dir" in names and params.checkpoint_dir:
+        changes["checkpoint_dir"] = str(under(out, params.checkpoint_dir,
+                                              f"{where}: checkpoint_dir"))
+    if "output_root" in names:
+        changes["output_root"] = str(out)
+    return dataclasses.replace(params, **changes) if changes else params
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:
@@ -104,19 +142,27 @@ def _jsonable(x: Any) -> Any:
 
 def write_results(out_dir: Path, rows: list[dict[str, Any]], result: RunResult,
                   prov: dict[str, Any]) -> Path:
-    """Write ``result.json`` and one PNG per figure into ``out_dir``; return the JSON path."""
+    """Write ``result.json`` and one PNG per figure into ``out_dir``; return the JSON path.
+
+    Every file is written atomically under a unique temporary name (``files.atomic_writer``):
+    an interrupted run, or two runs writing at once, never leave a half-written file, and a
+    symlink planted at a temporary name is never followed. Figure names must be plain file
+    names.
+    """
     import matplotlib.pyplot as plt
+
+    from .files import plain_name
 
     out_dir.mkdir(parents=True, exist_ok=True)
     figures = []
     for name, fig in result.figures.items():
-        fig.savefig(out_dir / f"{name}.png", dpi=110, bbox_inches="tight")
+        plain_name(name, "figure name")
+        with atomic_writer(out_dir / f"{name}.png") as fh:
+            fig.savefig(fh, format="png", dpi=110, bbox_inches="tight")
         plt.close(fig)  # a reproduce run makes dozens of figures: free each once saved
         figures.append(f"{name}.png")
     payload = dict(comparison=rows, quantities=result.quantities, tables=result.tables,
                    figures=figures, provenance=prov)
     path = out_dir / "result.json"
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(_jsonable(payload), indent=2))
-    tmp.replace(path)  # atomic: an interrupted run never leaves a half-written result
+    atomic_write(path, json.dumps(_jsonable(payload), indent=2))
     return path

@@ -1,20 +1,33 @@
-"""Helpers shared by the text-catalogue readers (Hipparcos I/239, Tycho-2 I/259, 2MASS PSC).
+"""Helpers shared by the text-catalogue readers (Hipparcos I/239 and I/311, Tycho-2 I/259, 2MASS
+PSC): the one place where catalogue fields are converted and checked.
 
 A reader supplies one function that turns a record (a line without its terminator) into a tuple
 of floats, raising ``RecordError`` if the record is malformed; ``parse_chunks`` streams plain or
-gzip files through it into bounded numpy chunks and adds the file name and line number to the
-error. Fields are cut by byte position (``cut``, ``check_separators``) or split on a delimiter
-(``split``), and converted by ``number``.
+gzip files through it into bounded numpy chunks, checks every column against its ``Limit``
+(range, integrality) and adds the file name and line number to the error. Fields are cut by byte
+position (``cut``, ``check_separators``) or split on a delimiter (``split``), and converted by
+``number``.
+
+Validation policy (RELIABILITY.md): a field is either blank (or the null marker ``\\N``), which
+becomes NaN — the published catalogues have blank fields, and every reader documents which
+blanks it accepts — or a plain decimal number in Fortran/CDS syntax (``-1.5``, ``.5``, ``1e3``).
+Everything else is an error naming ``file:line`` and the field: ``nan``, ``inf``, overflow to
+infinity, Python-only syntax (``1_2.1``, non-ASCII digits), non-ASCII bytes, and values outside
+the column's ``Limit``. A truncated or corrupt gzip file is an error naming the file.
 """
 
 from __future__ import annotations
 
 import gzip
-from collections.abc import Callable, Iterable, Iterator, Sequence
+import math
+import zlib
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import TextIO
+from typing import NamedTuple
 
 import numpy as np
+
+from ..errors import UsageError
 
 NULL = r"\N"  # the PostgreSQL null marker used by the 2MASS PSC files
 _GZIP_MAGIC = b"\x1f\x8b"
@@ -22,31 +35,62 @@ _GZIP_MAGIC = b"\x1f\x8b"
 Parser = Callable[[str], Sequence[float] | None]
 
 
+class Limit(NamedTuple):
+    """The physically possible values of a column: ``lo ≤ x ≤ hi`` (NaN = blank is allowed
+    here; readers that need a value check for blanks themselves), integer if ``integer``."""
+
+    lo: float
+    hi: float
+    integer: bool = False
+
+
+# Ranges shared by every reader. RA may equal 360° (2π): a value just below rounded to the
+# catalogue's precision; it is the same direction as 0.
+RA_DEG = Limit(0.0, 360.0)
+DEC_DEG = Limit(-90.0, 90.0)
+RA_RAD = Limit(0.0, 2.0 * math.pi)
+DEC_RAD = Limit(-math.pi / 2, math.pi / 2)
+MAGNITUDE = Limit(-30.0, 40.0)  # the Sun is −26.7; nothing catalogued is fainter than 40
+MAGNITUDE_ERROR = Limit(0.0, 10.0)
+COLOUR = Limit(-20.0, 20.0)  # Hipparcos V−I reaches 9
+PROPER_MOTION = Limit(-1e5, 1e5)  # mas/yr; Barnard's star has 1.03e4
+PARALLAX = Limit(-1e4, 1e4)  # mas; Proxima has 768, Hipparcos has negative ones (noise)
+
+
 class RecordError(ValueError):
-    """A malformed record; ``parse_chunks`` re-raises it as ``ValueError("file:line: ...")``."""
+    """A malformed record; ``parse_chunks`` re-raises it as ``UsageError("file:line: ...")``."""
 
 
-def open_text(path: Path) -> TextIO:
-    """Open ``path`` as text, decompressing gzip files (recognised by their magic bytes).
+class CatalogError(UsageError):
+    """A catalogue file that cannot be read as its documented format (names the file)."""
 
-    Latin-1 never fails to decode, so stray bytes surface as line-numbered field errors.
-    """
+
+def open_binary(path: Path):
+    """Open ``path`` for reading bytes, decompressing gzip files (recognised by their magic)."""
     with open(path, "rb") as fh:
         magic = fh.read(2)
     if magic == _GZIP_MAGIC:
-        return gzip.open(path, "rt", encoding="latin-1")
-    return open(path, encoding="latin-1")
+        return gzip.open(path, "rb")
+    return open(path, "rb")
 
 
 def number(text: str, label: str) -> float:
-    """The value of a numeric field; NaN if it is blank or the null marker ``\\N``."""
+    """The value of a numeric field; NaN if it is blank or the null marker ``\\N``.
+
+    Raises:
+        RecordError: for anything but a finite decimal number (``nan``, ``inf``, ``1e999``,
+            ``1_2.1``, non-ASCII digits, text).
+    """
     field = text.strip()
     if not field or field == NULL:
-        return np.nan
+        return math.nan
     try:
-        return float(field)
+        value = float(field)
     except ValueError:
-        raise RecordError(f"bad {label} field {text!r}") from None
+        value = math.nan
+    if not math.isfinite(value) or "_" in field or not field.isascii():
+        raise RecordError(f"bad {label} field {text!r}")
+    return value
 
 
 def cut(record: str, first: int, last: int) -> str:
@@ -84,41 +128,92 @@ def as_paths(paths: str | Path | Iterable[str | Path]) -> list[Path]:
     return [Path(p) for p in paths]
 
 
+def first_violation(columns: Mapping[str, np.ndarray], limits: Mapping[str, Limit]
+                    ) -> tuple[int, str] | None:
+    """``(row, message)`` of the first value outside its column's limit, or None."""
+    first: tuple[int, str] | None = None
+    for name, lim in limits.items():
+        col = columns[name]
+        bad = ~(np.isnan(col) | ((col >= lim.lo) & (col <= lim.hi)))
+        if lim.integer:
+            bad |= ~np.isnan(col) & (col != np.round(col))
+        rows = np.flatnonzero(bad)
+        if rows.size and (first is None or rows[0] < first[0]):
+            kind = "an integer in" if lim.integer else "in"
+            first = (int(rows[0]), f"field {name} = {col[rows[0]]!r} is not {kind} "
+                                   f"[{lim.lo:g}, {lim.hi:g}]")
+    return first
+
+
 def _records(paths: Iterable[Path]) -> Iterator[tuple[Path, int, str]]:
     """``(path, line number, record)`` for every non-blank line of ``paths``, in order."""
     for path in paths:
-        with open_text(path) as fh:
-            for lineno, line in enumerate(fh, start=1):
-                record = line.rstrip("\r\n")
-                if record.strip():
-                    yield path, lineno, record
+        with open_binary(path) as fh:
+            lineno = 0
+            try:
+                for lineno, raw in enumerate(fh, start=1):
+                    try:
+                        line = raw.decode("ascii")
+                    except UnicodeDecodeError as err:
+                        raise CatalogError(f"{path}:{lineno}: non-ASCII byte "
+                                           f"{raw[err.start]:#04x} at byte {err.start + 1} "
+                                           "(catalogues are ASCII)") from None
+                    record = line.rstrip("\r\n")
+                    if record.strip():
+                        yield path, lineno, record
+            except (EOFError, gzip.BadGzipFile, zlib.error) as err:
+                raise CatalogError(f"{path}: truncated or corrupt gzip file after line "
+                                   f"{lineno} ({err})") from None
 
 
-def parse_chunks(paths: Iterable[Path], parse: Parser, names: Sequence[str],
-                 chunk_rows: int) -> Iterator[dict[str, np.ndarray]]:
+def parse_chunks(paths: Iterable[Path], parse: Parser, names: Sequence[str], chunk_rows: int,
+                 limits: Mapping[str, Limit] | None = None) -> Iterator[dict[str, np.ndarray]]:
     """Stream the records of ``paths`` through ``parse`` into chunks of at most ``chunk_rows``.
 
     ``parse`` returns one float per name, or None to skip the record. Each chunk maps every
     name to a float64 array; only the chunk being filled is held, so memory stays bounded.
+    Every column named in ``limits`` is checked before its chunk is yielded.
 
     Raises:
-        ValueError: ``"<file>:<line>: <reason>"`` for the first malformed record.
+        CatalogError: ``"<file>:<line>: <reason>"`` for the first malformed record or value
+            out of range; ``"<file>: ..."`` for a truncated gzip file.
     """
     if chunk_rows < 1:
         raise ValueError(f"chunk_rows must be positive, got {chunk_rows}")
+    limits = dict(limits or {})
+    unknown = set(limits) - set(names)
+    if unknown:
+        raise ValueError(f"limits for unknown columns {sorted(unknown)}")
     buf = np.empty((len(names), chunk_rows))
+    lines = np.empty(chunk_rows, np.int64)  # line number of each buffered row
+    files: list[Path] = []  # file of each buffered row, run-length: (first row, path)
+    starts: list[int] = []
+
+    def finish(columns: np.ndarray) -> dict[str, np.ndarray]:
+        chunk = dict(zip(names, columns, strict=True))
+        bad = first_violation(chunk, limits)
+        if bad is not None:
+            row = bad[0]
+            path = files[int(np.searchsorted(starts, row, side="right")) - 1]
+            raise CatalogError(f"{path}:{lines[row]}: {bad[1]}")
+        return chunk
+
     n = 0
     for path, lineno, record in _records(paths):
         try:
             row = parse(record)
         except RecordError as err:
-            raise ValueError(f"{path}:{lineno}: {err}") from None
+            raise CatalogError(f"{path}:{lineno}: {err}") from None
         if row is None:
             continue
+        if not files or files[-1] != path:
+            files.append(path)
+            starts.append(n)
         buf[:, n] = row
+        lines[n] = lineno
         n += 1
         if n == chunk_rows:
-            yield dict(zip(names, buf, strict=True))
-            buf, n = np.empty((len(names), chunk_rows)), 0
+            yield finish(buf)
+            buf, n, files, starts = np.empty((len(names), chunk_rows)), 0, [], []
     if n:
-        yield dict(zip(names, buf[:, :n].copy(), strict=True))
+        yield finish(buf[:, :n].copy())

@@ -7,7 +7,10 @@ H11 Plx [mas]; H12/H13 pmRA (μ_α cos δ)/pmDE [mas/yr]; H32/H33 BTmag/e_BTmag;
 VTmag/e_VTmag; H37/H38 B−V/e_B−V; H40/H41 V−I/e_V−I; H44/H45 Hpmag/e_Hpmag [mag]; H55 CCDM
 identifier; H59 MultFlag [CGOVX].
 
-Policies: blank numeric fields are NaN. Entries with a blank H8 or H9 (263 in the published
+Policies: blank numeric fields are NaN (the published file has blank photometry, parallaxes
+and proper motions); any other field must be a finite number within the ranges of
+``fixed_width`` (e.g. Dec in [−90°, 90°], magnitudes in [−30, 40]), else the read fails naming
+file, line and field. Entries with a blank H8 or H9 (263 in the published
 file: no astrometric solution) are skipped without error, so ``len(table)`` can be below the
 record count. ``multiple`` is set where H59 or H55 is non-blank (a double/multiple-system
 solution, or a CCDM component). The ReadMe numbers the CCDM identifier H55 (H58 is Ncomp).
@@ -19,7 +22,20 @@ from pathlib import Path
 
 import numpy as np
 
-from .fixed_width import RecordError, number, parse_chunks, split
+from .fixed_width import (
+    COLOUR,
+    DEC_DEG,
+    MAGNITUDE,
+    MAGNITUDE_ERROR,
+    PARALLAX,
+    PROPER_MOTION,
+    RA_DEG,
+    Limit,
+    RecordError,
+    number,
+    parse_chunks,
+    split,
+)
 from .hipparcos2 import HIPPARCOS_EPOCH
 from .table import MAS, StarTable
 
@@ -32,6 +48,11 @@ _NUMERIC = (
 )
 _CCDM, _MULT_FLAG = 55, 59
 _NAMES = tuple(name for name, _ in _NUMERIC) + ("multiple",)
+_LIMITS = dict(hip=Limit(1, 999_999, integer=True), v=MAGNITUDE, ra=RA_DEG, dec=DEC_DEG,
+               plx=PARALLAX, pm_ra=PROPER_MOTION, pm_dec=PROPER_MOTION, bt=MAGNITUDE,
+               e_bt=MAGNITUDE_ERROR, vt=MAGNITUDE, e_vt=MAGNITUDE_ERROR, b_v=COLOUR,
+               e_b_v=MAGNITUDE_ERROR, v_i=COLOUR, e_v_i=MAGNITUDE_ERROR, hp=MAGNITUDE,
+               e_hp=MAGNITUDE_ERROR)
 _CHUNK_ROWS = 200_000  # more than the 118 218 published records: one chunk
 
 
@@ -49,11 +70,11 @@ def load_hipparcos_main(path: str | Path) -> StarTable:
     """Read ``hip_main.dat`` (plain or gzip) into a ``StarTable`` at epoch J1991.25.
 
     Entries without a position are skipped (see the module docstring); a malformed record
-    (wrong field count, non-numeric field, blank HIP) raises ``ValueError`` naming the file
-    and line.
+    (wrong field count, non-numeric, non-finite or out-of-range field, blank HIP) raises
+    ``ValueError`` (``CatalogError``) naming the file, line and field.
     """
     path = Path(path)
-    chunks = list(parse_chunks([path], _parse, _NAMES, _CHUNK_ROWS))
+    chunks = list(parse_chunks([path], _parse, _NAMES, _CHUNK_ROWS, _LIMITS))
     if not chunks:
         raise ValueError(f"{path}: no records with a position")
     c = {name: np.concatenate([chunk[name] for chunk in chunks]) for name in _NAMES}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
+from ..errors import UsageError
 from .table import StarTable
 
 
@@ -21,10 +22,10 @@ def catalog_chunks(name: str, path: str | None = None) -> Iterator[StarTable]:
         yield load_gaia_bundle(path)
     elif name in ("hip_main", "tycho2", "2mass"):
         if not path:
-            raise ValueError(f"catalogue {name!r} is not packaged: give the path to its files")
+            raise UsageError(f"catalogue {name!r} is not packaged: give the path to its files")
         yield from _external(name, path)
     else:
-        raise ValueError(f"unknown catalogue {name!r}; known: hip2, gaia, hip_main, tycho2, 2mass")
+        raise UsageError(f"unknown catalogue {name!r}; known: hip2, gaia, hip_main, tycho2, 2mass")
 
 
 def _external(name: str, path: str) -> Iterator[StarTable]:
@@ -43,5 +44,5 @@ def _external(name: str, path: str) -> Iterator[StarTable]:
 
         paths = sorted(p for part in path.split(",") for p in glob.glob(part))
         if not paths:
-            raise ValueError(f"no 2MASS files match {path!r}")
+            raise UsageError(f"no 2MASS files match {path!r}")
         yield from iter_2mass(paths)

@@ -71,6 +71,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import atomic_write
 from .table import StarTable
 
 SCALE = 0x78000000  # code of 360° in RA and of 180° in co-declination
@@ -161,7 +162,7 @@ def write_storage_catalog(table: StarTable, path: str | os.PathLike, colour: boo
 
     Args:
         table: the stars, in the order they are to be stored, positions at ``table.epoch``.
-        path: the ``.cat`` file to write (overwritten).
+        path: the ``.cat`` file to write (replaced atomically: ``files.atomic_write``).
         colour: the colour format (Table D.2) instead of the monochrome one (Table D.1).
         magnitude: band stored in the ml/mv field.
         colours: the two colour indices (band1, band2) stored in a colour catalogue, taken from
@@ -204,7 +205,9 @@ def write_storage_catalog(table: StarTable, path: str | os.PathLike, colour: boo
     body = rec.tobytes()
     head = struct.pack(HEADER_FORMAT[:-1], MAGIC, VERSION, int(colour), dtype.itemsize, len(rec),
                        zlib.crc32(body), float(table.epoch), *names, 0)
-    Path(path).write_bytes(head + struct.pack("<I", zlib.crc32(head)) + body)
+    # atomic (unique temporary file + os.replace): a kill mid-write never leaves a stub where
+    # the old catalogue was
+    atomic_write(path, head + struct.pack("<I", zlib.crc32(head)) + body)
 
 
 def read_storage_catalog(path: str | os.PathLike) -> StarTable:

@@ -11,7 +11,8 @@ Policies:
   motion; the table's epoch is the nominal J2000.0, so a star moves by |μ|·≲3 yr against it.
 - Magnitudes "J", "H", "Ks" with errors from ``*_msigcom`` (total photometric uncertainty).
   Null fields are NaN, and so is a magnitude whose ph_qual letter is "U": 2MASS then lists a
-  95 % confidence upper limit, not a measurement.
+  95 % confidence upper limit, not a measurement. Any other field must be a finite number in
+  its range (``fixed_width``), else the read fails naming file, line and field.
 - Flags: ``ph_qual_A_all`` (ph_qual == "AAA") and ``cc_clean`` (cc_flg == "000": no artefact
   contamination or confusion in any band).
 - ids are running row numbers from 0 across the files in the order given (stable only for the
@@ -25,7 +26,18 @@ from pathlib import Path
 
 import numpy as np
 
-from .fixed_width import RecordError, as_paths, number, parse_chunks, split
+from .fixed_width import (
+    DEC_DEG,
+    MAGNITUDE,
+    MAGNITUDE_ERROR,
+    RA_DEG,
+    CatalogError,
+    RecordError,
+    as_paths,
+    number,
+    parse_chunks,
+    split,
+)
 from .table import StarTable, concatenate
 
 TWOMASS_EPOCH = 2000.0  # nominal: the survey observed 1997–2001
@@ -42,6 +54,8 @@ _RA, _DEC, _PH_QUAL, _CC_FLG = 0, 1, 18, 21
 # (band, magnitude field, error field); ph_qual holds one letter per band in this order
 _BANDS = (("J", 6, 8), ("H", 10, 12), ("Ks", 14, 16))
 _NAMES = ("ra", "dec", "J", "e_J", "H", "e_H", "Ks", "e_Ks", "ph_qual_A_all", "cc_clean")
+_LIMITS = dict(ra=RA_DEG, dec=DEC_DEG, J=MAGNITUDE, e_J=MAGNITUDE_ERROR, H=MAGNITUDE,
+               e_H=MAGNITUDE_ERROR, Ks=MAGNITUDE, e_Ks=MAGNITUDE_ERROR)
 
 
 def _parse(record: str) -> tuple[float, ...]:
@@ -67,11 +81,11 @@ def iter_2mass(paths: str | Path | Iterable[str | Path],
     bounded (≈ 120 MB per million ``chunk_rows``) for all 470 992 970 sources.
 
     Raises:
-        ValueError: naming file and line, for a record without 60 fields, a non-numeric field
-            or a null position.
+        ValueError: (``CatalogError``) naming file and line, for a record without 60 fields, a
+            non-numeric, non-finite or out-of-range field or a null position.
     """
     start = 0
-    for c in parse_chunks(as_paths(paths), _parse, _NAMES, chunk_rows):
+    for c in parse_chunks(as_paths(paths), _parse, _NAMES, chunk_rows, _LIMITS):
         n = len(c["ra"])
         nan = np.full(n, np.nan)
         yield StarTable(
@@ -90,5 +104,5 @@ def load_2mass(paths: str | Path | Iterable[str | Path]) -> StarTable:
     would need tens of GB; stream it with ``iter_2mass`` instead)."""
     tables = list(iter_2mass(paths))
     if not tables:
-        raise ValueError(f"{paths}: no records")
+        raise CatalogError(f"{paths}: no records")
     return concatenate(tables)

@@ -25,6 +25,9 @@ Policies (the table's epoch is J2000.0; ids are TYC1·10⁶ + TYC2·10 + TYC3):
 - For supplement mflag 'H' the VTmag field holds Hp: it is stored as band "Hp" (present in
   every chunk, NaN elsewhere) and VT is NaN. Blank magnitudes are NaN; BT−VT comes from
   ``StarTable.colour``; parallax is NaN.
+- Blank fields (photometry, proper motions of pflag-X and Tycho-1 rows) are NaN; a non-blank
+  field must be a finite number in its range (``fixed_width``: RA in [0°, 360°], Dec in
+  [−90°, 90°], magnitudes in [−30, 40], …), else the read fails naming file, line and field.
 """
 
 from __future__ import annotations
@@ -35,6 +38,13 @@ from pathlib import Path
 import numpy as np
 
 from .fixed_width import (
+    DEC_DEG,
+    MAGNITUDE,
+    MAGNITUDE_ERROR,
+    PROPER_MOTION,
+    RA_DEG,
+    CatalogError,
+    Limit,
     RecordError,
     as_paths,
     check_separators,
@@ -65,6 +75,13 @@ _SUPPL_REST = (("RAdeg", 16, 27), ("DEdeg", 29, 40), ("pmRA", 42, 48), ("pmDE", 
 
 _NAMES = ("tyc1", "tyc2", "tyc3", "ra", "dec", "epoch", "pm_ra", "pm_dec", "bt", "e_bt", "vt",
           "e_vt", "hp", "supplement")
+# TYC1 1–9537, TYC2 1–12121, TYC3 1–4 (I/259 ReadMe); epoch: 1990 + EpRA-1990 (0.8–2.3 yr) or
+# a catalogue epoch
+_LIMITS = dict(tyc1=Limit(1, 9999, integer=True), tyc2=Limit(1, 99999, integer=True),
+               tyc3=Limit(1, 9, integer=True), ra=RA_DEG, dec=DEC_DEG,
+               epoch=Limit(1985.0, 2000.0), pm_ra=PROPER_MOTION, pm_dec=PROPER_MOTION,
+               bt=MAGNITUDE, e_bt=MAGNITUDE_ERROR, vt=MAGNITUDE, e_vt=MAGNITUDE_ERROR,
+               hp=MAGNITUDE)
 
 
 def _tyc(record: str) -> tuple[float, ...]:
@@ -146,10 +163,11 @@ def iter_tycho2(path: str | Path | Iterable[str | Path],
         chunk_rows: rows per chunk; only one chunk is built at a time.
 
     Raises:
-        ValueError: naming file and line, for a record of the wrong length, a misplaced '|',
-            a non-numeric field, or a missing TYC identifier or position.
+        ValueError: (``CatalogError``) naming file and line, for a record of the wrong length,
+            a misplaced '|', a non-numeric, non-finite or out-of-range field, or a missing TYC
+            identifier or position.
     """
-    for chunk in parse_chunks(as_paths(path), _parse_main, _NAMES, chunk_rows):
+    for chunk in parse_chunks(as_paths(path), _parse_main, _NAMES, chunk_rows, _LIMITS):
         yield _table(chunk)
 
 
@@ -161,8 +179,9 @@ def load_tycho2(path: str | Path | Iterable[str | Path],
     """
     tables = list(iter_tycho2(path))
     if supplement is not None:
-        chunks = parse_chunks([Path(supplement)], _parse_supplement, _NAMES, 100_000)
+        chunks = parse_chunks([Path(supplement)], _parse_supplement, _NAMES, 100_000,
+                              _LIMITS)
         tables += [_table(chunk) for chunk in chunks]
     if not tables:
-        raise ValueError(f"{path}: no records")
+        raise CatalogError(f"{path}: no records")
     return concatenate(tables)

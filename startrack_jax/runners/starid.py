@@ -16,6 +16,7 @@ import numpy as np
 from startrack_jax import observe as ob
 from startrack_jax.catalog import WorkingCatalog
 from startrack_jax.config import load_config, parse_params
+from startrack_jax.files import under
 from startrack_jax.montecarlo import (
     HIST_EDGES_ARCSEC,
     attitude_errors,
@@ -161,6 +162,8 @@ class FeatureReductions:
         experiments_dir: where the configs are.
         n_scenes: scenes per row (overrides the configs').
         reuse_checkpoints: use the configs' checkpoint folders (False: compute afresh).
+        output_root: the run's ``--out`` folder, under which the configs' ``checkpoint_dir``
+            lie (set by ``startrack run``; ``results.place_outputs``).
     """
 
     tables: tuple[str, ...] = ("table_5_3_v01_position", "table_5_4_mirror_all_triads",
@@ -170,6 +173,7 @@ class FeatureReductions:
     experiments_dir: str = "experiments"
     n_scenes: int = 1_000_000
     reuse_checkpoints: bool = True
+    output_root: str = "results"
 
 
 def run_feature_reductions(p: FeatureReductions, seed: int) -> RunResult:
@@ -183,7 +187,8 @@ def run_feature_reductions(p: FeatureReductions, seed: int) -> RunResult:
         setup = thesis_setup(mc.order, mc.pyramid(), mc.false_star_rate,
                              tolerance_arcsec=mc.tolerance_arcsec, curves=mc.curves,
                              identifier=IDENTIFIERS[mc.identifier])
-        out = mc.checkpoint_dir if p.reuse_checkpoints and mc.checkpoint_dir else None
+        out = (under(p.output_root, mc.checkpoint_dir, f"{name}: checkpoint_dir")
+               if p.reuse_checkpoints and mc.checkpoint_dir else None)
         res = run_monte_carlo(setup, p.n_scenes, cfg.seed, chunk=mc.chunk, out_dir=out,
                               progress=False)
         c = res.counts

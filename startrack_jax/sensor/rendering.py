@@ -35,6 +35,7 @@ from jax.scipy.special import ndtr
 from jaxtyping import Array, Float
 
 from ..catalog import StarTable
+from ..projection import CameraGeometry, vector_to_pixel
 from .camera import SUN_TEMPERATURE_K, Camera, SensorState, sensor_state
 
 DEFAULT_DEVICE_KEY = 20170801  # the device a ``state=None`` render uses (a fixed pattern)
@@ -132,14 +133,19 @@ def project(camera: Camera, vectors: Float[Array, "n 3"], attitude: Float[Array,
             ) -> tuple[Array, Array, Array]:
     """Pinhole projection: (x, y) [px] and "in front" (z > 0) of catalogue unit vectors.
 
-    tracker = attitude @ v; x = (nx − 1)/2 + (f/p) t_x/t_z, y = (ny − 1)/2 + (f/p) t_y/t_z.
+    The project's one camera model (``projection.CameraGeometry``, here undistorted with the
+    principal point at the array centre): tracker = attitude @ v;
+    x = (nx − 1)/2 + (f/p) t_x/t_z, y = (ny − 1)/2 + (f/p) t_y/t_z.
     """
+    g = camera_geometry(camera)
     t = jnp.asarray(vectors) @ jnp.asarray(attitude).T
-    front = t[:, 2] > 1e-9
-    z = jnp.where(front, t[:, 2], 1.0)
-    scale = camera.focal_length_m / camera.pitch_m
-    return ((camera.nx - 1) / 2 + scale * t[:, 0] / z,
-            (camera.ny - 1) / 2 + scale * t[:, 1] / z, front)
+    xy, front = vector_to_pixel(g, t)
+    return xy[:, 0], xy[:, 1], front
+
+
+def camera_geometry(camera: Camera) -> CameraGeometry:
+    """The ``CameraGeometry`` of a ``Camera``: focal length f/p [px], centred, no distortion."""
+    return CameraGeometry(camera.nx, camera.ny, camera.focal_length_m / camera.pitch_m)
 
 
 def star_electrons(camera: Camera, v_mag: Float[Array, " n"],

@@ -187,6 +187,29 @@ def test_interrupted_run_resumes_and_extends(setup, reference_run, tmp_path):
         mc.run_monte_carlo(setup, 250, SEED + 1, out_dir=out, progress=False)
 
 
+def test_tampered_chunk_stops_the_run_naming_it(setup, tmp_path):
+    out = tmp_path / "mc"
+    mc.run_monte_carlo(setup, 100, SEED, chunk=50, out_dir=out, progress=False)
+    path = out / "chunk_0000000050_0000000100.json"
+    data = json.loads(path.read_text())
+    data["counts"]["success"] += 1  # one changed digit
+    path.write_text(json.dumps(data))
+    with pytest.raises(mc.CheckpointError, match=f"{path}: corrupt .*checksum mismatch"):
+        mc.run_monte_carlo(setup, 100, SEED, chunk=50, out_dir=out, progress=False)
+    path.unlink()  # the documented remedy: the chunk is recomputed, the numbers are the same
+    again = mc.run_monte_carlo(setup, 100, SEED, chunk=50, out_dir=out, progress=False)
+    direct = mc.run_monte_carlo(setup, 100, SEED, chunk=100, progress=False)
+    assert again.computed == 50 and again.counts == direct.counts
+
+
+@pytest.mark.parametrize("kwargs", [dict(n_scenes=2.5), dict(n_scenes=-1), dict(chunk=0),
+                                    dict(seed=1.9), dict(max_chunks=-1)])
+def test_run_arguments_are_integers(setup, kwargs):
+    args = dict(n_scenes=10, seed=SEED, chunk=10) | kwargs
+    with pytest.raises(ValueError, match="must be an integer"):
+        mc.run_monte_carlo(setup, progress=False, **args)
+
+
 def test_plan_covers_without_overlap():
     on_disk = {k: f"{k}" for k in [(0, 50), (50, 100), (100, 300), (120, 170)]}
     plan = mc._plan(on_disk, 250, 100)  # (100, 300) ends past 250: not used

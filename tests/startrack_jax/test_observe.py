@@ -133,3 +133,23 @@ def test_attitude_error_exact_and_first_order_agree_for_small_angles():
     np.testing.assert_allclose(attitude_error(a, e, exact=True), th, rtol=1e-6)
     np.testing.assert_allclose(attitude_error(a, e), th, rtol=1e-6)
     assert np.all(np.asarray(attitude_error(a, small, exact=True)) > 0)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(n_scenes=2.5), "n_scenes must be an integer"),
+    (dict(n_scenes=-1), "n_scenes must be an integer"),
+    (dict(n_scenes=True), "n_scenes must be an integer"),
+    (dict(n_scenes=ob.MAX_SCENES_PER_CALL + 1), "run_monte_carlo"),
+    (dict(n_scenes=10**8), "run_monte_carlo"),
+    (dict(n_scenes=2, start=-3), "start must be an integer"),
+    (dict(n_scenes=2, start=1.0), "start must be an integer"),
+    (dict(n_scenes=2, attitudes=np.eye(3)[None]), "attitudes must have shape"),
+])
+def test_simulate_checks_its_integers_before_building_anything(index, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ob.simulate(index, ob.ObservationConfig(), jax.random.PRNGKey(0), **kwargs)
+
+
+def test_simulate_accepts_numpy_integers(index):
+    scenes, _ = ob.simulate(index, ob.ObservationConfig(), jax.random.PRNGKey(0), np.int64(3))
+    assert scenes.mask.shape[0] == 3

@@ -335,3 +335,27 @@ def test_hipparcos2_round_trip(tmp_path: Path, hip2_bright: StarTable, colour: b
     assert np.all(np.abs(wc.magnitudes - hip2_bright.magnitude("V")) <= 0.0005 + 1e-12)
     np.testing.assert_array_equal(back.flags["multiple"], hip2_bright.flags["multiple"])
     assert not np.any(back.flags["merged"])
+
+
+def test_overwrite_is_atomic(tmp_path: Path, monkeypatch) -> None:
+    """A write killed after part of the data (here: fsync fails) leaves the old catalogue
+    whole and no temporary file behind; a planted symlink is replaced, not followed."""
+    import startrack_jax.files as files
+
+    path = tmp_path / "stars.cat"
+    old = _write(_table(50), path, False)
+
+    def dies(fd):
+        raise OSError("disk gone")
+
+    monkeypatch.setattr(files.os, "fsync", dies)
+    with pytest.raises(OSError, match="disk gone"):
+        write_storage_catalog(_table(80, seed=2), path)
+    monkeypatch.undo()
+    assert path.read_bytes() == old and sorted(p.name for p in tmp_path.iterdir()) == ["stars.cat"]
+    victim = tmp_path / "victim"
+    victim.write_bytes(b"keep")
+    link = tmp_path / "link.cat"
+    link.symlink_to(victim)
+    write_storage_catalog(_table(10), link)
+    assert victim.read_bytes() == b"keep" and len(read_storage_catalog(link)) == 10
