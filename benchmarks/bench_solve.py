@@ -48,7 +48,8 @@ for path in sys.argv[2:]:
             r = t3.solve_from_image(img, **kw)
             times.append(time.perf_counter() - t0)
             solve.append(r.get("T_solve", float("nan")) / 1e3)
-        row[label] = {"median_s": statistics.median(times), "solve_step_s": statistics.median(solve),
+        row[label] = {"median_s": statistics.median(times),
+                      "solve_step_s": statistics.median(solve),
                       "ra": r.get("RA"), "dec": r.get("Dec")}
     out[path] = row
 print(json.dumps(out))

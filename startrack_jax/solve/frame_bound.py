@@ -12,8 +12,8 @@ Model, and what is assumed:
   unsaturated matched stars in a 7 × 7 window (each star's local background — the median of
   a 13 × 13 window's border — subtracted, pixelation's 1/12 px² removed).
 * **Centroid bound**: ``sensor.processing.pixelated_centroid_crb`` (Poisson, pixelated
-  Gaussian PSF, the star's local background b) for each matched star at its position; the star's information
-  per axis is F_i = 1/(σ_CRB,i · α)² with α the pixel angle [rad].
+  Gaussian PSF, the star's local background b) for each matched star at its position; the
+  star's information per axis is F_i = 1/(σ_CRB,i · α)² with α the pixel angle [rad].
 * **Attitude bound**: θ_rms,min = √tr F⁻¹ with F = Σ F_i (I − r_i r_iᵀ) (Eq. 7.20–7.22,
   ``bound.attitude_fisher``), over the matched stars.
 * **Measured**: the solution's per-star residuals, and the attitude error their scatter

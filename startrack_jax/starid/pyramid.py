@@ -46,6 +46,7 @@ import numpy as np
 from jax import lax
 from jaxtyping import Array, Float, Int
 
+from ..attitude import wahba_svd
 from .pairs import PairDatabase
 from .reference import ARCSEC, COLLINEAR, PyramidConfig, Status
 
@@ -251,6 +252,14 @@ class _Scene:
 
 def _scene(db: DeviceDatabase, config: PyramidConfig, v, m, c, mask) -> tuple[_Scene, Array]:
     n_max = mask.shape[0]
+    # non-finite entries count as masked (reference ``valid_entries``); every masked value is
+    # replaced before any arithmetic, so that padding can never poison a sum (0 · NaN = NaN)
+    mask = mask & jnp.all(jnp.isfinite(v), axis=-1)
+    if config.magnitude_tolerance is not None:
+        mask = mask & jnp.isfinite(m)
+    v = jnp.where(mask[:, None], v, 0.0)
+    m = jnp.where(mask, m, 0.0)
+    c = jnp.where(mask[:, None], c, 0.0)
     n = jnp.sum(mask, dtype=jnp.int32)
     # compaction without a sort: valid entries keep their order, padding goes after them
     slot = jnp.where(mask, jnp.cumsum(mask) - 1, n + jnp.cumsum(~mask) - 1)
@@ -390,14 +399,6 @@ def _confirm(db: DeviceDatabase, config: PyramidConfig, sc: _Scene, kernel, tri)
     return local, r_conf, over
 
 
-def _attitude(b, r, w):
-    """Wahba/SVD attitude (``attitude.estimate_attitude``), weights w, ``(3, 3)``."""
-    m = jnp.einsum("n,ni,nj->ij", w, b, r)
-    u, _, vt = jnp.linalg.svd(m)
-    d = jnp.linalg.det(u) * jnp.linalg.det(vt)
-    return (u.at[:, 2].multiply(d)) @ vt
-
-
 def _identify_scene(db: DeviceDatabase, config: PyramidConfig, chunk: int, v, m, c, mask):
     """One scene → (ids (n_max,), status, kernels tried, attitude (3, 3), kernel (4,))."""
     n_max = mask.shape[0]
@@ -452,7 +453,7 @@ def _identify_scene(db: DeviceDatabase, config: PyramidConfig, chunk: int, v, m,
     identified = status == Status.IDENTIFIED
     local = jnp.where(identified, local, -1)
     got = local >= 0
-    att = _attitude(sc.v, db.vectors[jnp.maximum(local, 0)], got.astype(sc.v.dtype))
+    att = wahba_svd(sc.v, db.vectors[jnp.maximum(local, 0)], got.astype(sc.v.dtype))
     att = jnp.where(identified, att, jnp.nan)
     ids = jnp.full(n_max, -1, jnp.int32).at[order].set(local)
     kernel = jnp.where(identified & (pyr >= 0), order[jnp.maximum(pyr, 0)], -1)
@@ -510,7 +511,9 @@ def identify(database: PairDatabase | DeviceDatabase, scenes,
         database: ``build_database(...)`` (prepared and cached on first use) or the result
             of ``prepare_database`` (its tolerance must be the config's).
         scenes: ``observe.Scenes`` or anything with vectors ``(B, n, 3)`` (tracker frame),
-            magnitudes ``(B, n)``, colours ``(B, n, k)`` and mask ``(B, n)``.
+            magnitudes ``(B, n)``, colours ``(B, n, k)`` and mask ``(B, n)``. An entry with a
+            non-finite vector (or magnitude, under the magnitude filter) counts as masked, and
+            masked values are never read (``reference`` module docstring).
         config: the switches (``PyramidConfig``).
         capacity: band capacity (module docstring); default: never overflows.
         chunk: catalogue pairs per triangle-stream step.

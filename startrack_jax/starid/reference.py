@@ -1,6 +1,17 @@
 """The reference Pyramid (thesis ch. 5, Fig. 5.1): plain numpy, one scene at a time — the oracle
 a batched identifier must agree with.
 
+Valid entries and non-finite values
+-----------------------------------
+An entry is *valid* if its mask is True, its three vector components are finite and, when the
+magnitude filter is on, its magnitude is finite. An entry with a NaN or ±inf vector (or, with
+the magnitude filter on, magnitude) is treated exactly as a masked one: it is not one of the n
+observed stars, its id is −1 and it takes no part in any arithmetic, so it cannot change the
+statuses, the identities or the attitude of the rest of the scene. With the magnitude filter
+off the magnitude is never read, so a non-finite one is harmless. A NaN colour means
+"unknown" and passes the colour filter (below); an infinite one fails it. The values held by
+masked entries are never read.
+
 Algorithm (n = number of valid observed stars; i, j, k, r index the observed list)
 --------------------------------------------------------------------------------
 1. n < 3 → ``TOO_FEW_STARS`` (no kernel tried).
@@ -40,7 +51,8 @@ the sequence was exhausted; otherwise ``AMBIGUOUS`` if at least one tried kernel
 identifier's fixed capacities).
 
 Filters: magnitude |m_obs − m_cat| < tol and colour |c_obs − c_cat| < tol (open intervals,
-§5.3.6); a NaN (unknown) catalogue or observed value passes. Magnitudes filter the triad, the
+§5.3.6); a NaN (unknown) catalogue value or observed colour passes (an observed magnitude is
+finite under the magnitude filter: see "Valid entries"). Magnitudes filter the triad, the
 confirmation star and the remaining stars (§5.3.6); colours filter the triad only, as the
 thesis states (§5.3.7). Scene colour column c is compared with database colour column c.
 
@@ -298,6 +310,15 @@ class _Scene:
         return cand[ok]
 
 
+def valid_entries(vectors, magnitudes, mask, config: PyramidConfig) -> np.ndarray:
+    """The entries that count as observed stars (module docstring): masked-in, with a finite
+    vector and, when the magnitude filter is on, a finite magnitude; ``(..., n)`` bool."""
+    ok = np.asarray(mask, bool) & np.all(np.isfinite(vectors), axis=-1)
+    if config.magnitude_tolerance is not None:
+        ok &= np.isfinite(magnitudes)
+    return ok
+
+
 def identify_scene(database: PairDatabase, vectors, magnitudes, colours=None, mask=None,
                    config: PyramidConfig = PyramidConfig()) -> SceneResult:
     """Identify one scene with the reference Pyramid (module docstring).
@@ -307,16 +328,18 @@ def identify_scene(database: PairDatabase, vectors, magnitudes, colours=None, ma
         vectors: tracker-frame unit vectors, ``(n, 3)``.
         magnitudes: observed magnitudes, ``(n,)``.
         colours: observed colour indices, ``(n, k)`` (k = database colour columns) or None.
-        mask: True for real entries, ``(n,)``; default all.
+        mask: True for real entries, ``(n,)``; default all. An entry with a non-finite vector
+            (or magnitude, under the magnitude filter) counts as masked (module docstring).
         config: the switches.
     """
     vectors = np.asarray(vectors, dtype=np.float64)
     n_entries = len(vectors)
+    magnitudes = np.asarray(magnitudes, dtype=np.float64)
     mask = np.ones(n_entries, bool) if mask is None else np.asarray(mask, dtype=bool)
-    valid = np.flatnonzero(mask)
+    valid = np.flatnonzero(valid_entries(vectors, magnitudes, mask, config))
     n = len(valid)
     v = vectors[valid]
-    m = np.asarray(magnitudes, dtype=np.float64)[valid]
+    m = magnitudes[valid]
     if colours is None:
         c = np.full((n, database.colours.shape[1]), np.nan)
     else:

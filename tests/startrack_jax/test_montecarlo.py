@@ -1,11 +1,20 @@
-"""Monte Carlo of the Pyramid identifier (thesis §5.4): counts, chunking, resuming, truncated
-scenes and the observation → identification catalogue mapping."""
+"""Monte Carlo of the Pyramid identifier (thesis §5.4): counts, chunking, resuming (after a real
+SIGKILL too), the lock between processes, truncated scenes and the observation →
+identification catalogue mapping."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
 import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
 from types import SimpleNamespace
 
 import jax
@@ -240,3 +249,87 @@ def test_truncated_and_overflowed_scenes_are_counted_apart(setup):
     m, _ = _manual_counts(setup, 90, SEED, overflowing)
     assert m["ident"] == r.counts["status_identified"] and m["stars"] == r.counts["stars_observed"]
     assert r.rates()["fraction of scenes overflowed (not scored)"] == pytest.approx(1 / 3)
+
+
+# ----------------------------------------------------------------------------- processes
+
+CHUNK = 50  # the subprocess's chunks: 5 for the 250 scenes of ``reference_run``
+
+
+def _start_run(out: Path, log: Path) -> subprocess.Popen:
+    """``run_monte_carlo`` of the module's setup (250 scenes, SEED) into ``out``, in another
+    process. It pauses after each chunk written, so that a chunk on disk means it is mid-run
+    (the pause changes when it works, never what it computes)."""
+    script = textwrap.dedent(f"""
+        import time
+        from startrack_jax import montecarlo as mc
+        from startrack_jax.starid.reference import PyramidConfig
+        setup = mc.thesis_setup("position", PyramidConfig(max_kernels=15))
+        write = mc.write_chunk
+        def paced(path, payload):
+            write(path, payload)
+            time.sleep(0.5)
+        mc.write_chunk = paced
+        mc.run_monte_carlo(setup, 250, {SEED}, chunk={CHUNK}, out_dir={str(out)!r},
+                           progress=False)
+    """)
+    with log.open("w") as err:
+        return subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.DEVNULL,
+                                stderr=err)
+
+
+def _first_chunk(proc: subprocess.Popen, out: Path, log: Path) -> list[Path]:
+    """Wait until ``proc`` has written a chunk; the chunk files then."""
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        chunks = sorted(out.glob("chunk_*.json"))
+        if chunks:
+            return chunks
+        assert proc.poll() is None, f"the run ended early:\n{log.read_text()}"
+        time.sleep(0.005)
+    proc.kill()
+    proc.wait()
+    raise AssertionError(f"no chunk after 120 s:\n{log.read_text()}")
+
+
+def test_sigkilled_run_resumes_to_the_uninterrupted_numbers(setup, reference_run, tmp_path):
+    out, log = tmp_path / "mc", tmp_path / "run.log"
+    proc = _start_run(out, log)
+    try:
+        _first_chunk(proc, out, log)
+        os.kill(proc.pid, signal.SIGKILL)  # mid-run: no handler, no cleanup
+    finally:
+        proc.wait(timeout=60)
+    assert proc.returncode == -signal.SIGKILL
+    done = len(list(out.glob("chunk_*.json")))
+    assert 1 <= done < 250 // CHUNK  # it was killed mid-run
+    resumed = mc.run_monte_carlo(setup, 250, SEED, chunk=CHUNK, out_dir=out, progress=False)
+    assert resumed.computed == 250 - done * CHUNK  # the killed run's chunks are used
+    assert resumed.counts == reference_run.counts  # and the totals are exact
+    np.testing.assert_array_equal(resumed.histogram, reference_run.histogram)
+    assert len(list(out.glob("chunk_*.json"))) == 250 // CHUNK
+    again = mc.run_monte_carlo(setup, 250, SEED, chunk=CHUNK, out_dir=out, progress=False)
+    assert again.computed == 0 and again.counts == reference_run.counts
+
+
+def test_a_second_process_cannot_use_a_running_folder(setup, reference_run, tmp_path):
+    # the issue's failure: two runs with different seeds into one folder overwrote each
+    # other's chunks. Now the second stops before reading or writing anything.
+    out, log = tmp_path / "mc", tmp_path / "run.log"
+    proc = _start_run(out, log)
+    try:
+        _first_chunk(proc, out, log)
+        for seed in (SEED + 1, SEED):
+            with pytest.raises(mc.CheckpointError, match=re.escape(
+                    f"{out} is in use by another Monte Carlo run (PID {proc.pid})")):
+                mc.run_monte_carlo(setup, 250, seed, chunk=CHUNK, out_dir=out, progress=False)
+        assert proc.poll() is None  # the refusals did not disturb the running one
+        assert proc.wait(timeout=120) == 0, log.read_text()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert json.loads((out / "manifest.json").read_text())["seed"] == SEED
+    finished = mc.run_monte_carlo(setup, 250, SEED, chunk=CHUNK, out_dir=out, progress=False)
+    assert finished.computed == 0 and finished.counts == reference_run.counts
+    np.testing.assert_array_equal(finished.histogram, reference_run.histogram)
