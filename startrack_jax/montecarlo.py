@@ -73,7 +73,7 @@ HIST_EDGES_ARCSEC = np.concatenate([[0.0], np.logspace(-1, 6, 71)])
 COUNT_KEYS = (
     "scenes", "truncated", "overflow", "scored",
     "status_identified", "status_no_match", "status_ambiguous", "status_too_few_stars",
-    "status_gave_up",
+    "status_gave_up", "status_rejected", "status_mirror_image",
     "error_gt_1deg", "error_gt_30deg", "success", "attitude_nonfinite",
     "success_error_sum_nas", "success_error_sq_sum_mas2",
     "stars_observed", "stars_false", "stars_not_in_identification_catalogue",
@@ -82,7 +82,8 @@ COUNT_KEYS = (
 )
 _STATUS_KEYS = {Status.IDENTIFIED: "status_identified", Status.NO_MATCH: "status_no_match",
                 Status.AMBIGUOUS: "status_ambiguous", Status.TOO_FEW_STARS: "status_too_few_stars",
-                Status.GAVE_UP: "status_gave_up"}
+                Status.GAVE_UP: "status_gave_up", Status.REJECTED: "status_rejected",
+                Status.MIRROR_IMAGE: "status_mirror_image"}
 
 
 def identification_rows(observation_ids, identification_ids) -> np.ndarray:

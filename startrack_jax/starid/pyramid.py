@@ -47,6 +47,8 @@ from jax import lax
 from jaxtyping import Array, Float, Int
 
 from ..attitude import wahba_svd
+from .acceptance import chance_identification_probability
+from .false_match import binomial_tail
 from .pairs import PairDatabase
 from .reference import ARCSEC, COLLINEAR, PyramidConfig, Status
 
@@ -408,9 +410,10 @@ def _identify_scene(db: DeviceDatabase, config: PyramidConfig, chunk: int, v, m,
     limit = total if config.max_kernels is None else jnp.minimum(total, config.max_kernels)
     enhanced = config.kernel_kind == "EPS"
     none_ids = jnp.full(n_max, -1, jnp.int32)
+    p_chance = chance_identification_probability(db.vectors.shape[0], db.tolerance)
 
     def body(st):
-        t, gen, saw_amb, status, local, pyr = st
+        t, gen, saw_amb, saw_rej, status, local, pyr, prob = st
         i, j, k = _kernel_stars(gen)
         n_all, n_nm, first_all, first_nm, over = _triangles(db, config, chunk, sc, i, j, k)
         if config.mirror_check_all_triads:
@@ -433,22 +436,35 @@ def _identify_scene(db: DeviceDatabase, config: PyramidConfig, chunk: int, v, m,
         three = none_ids.at[jnp.stack([i, j, k])].set(tri)
         done3 = unique & (n == 3)
         done4 = unique & (n > 3) & (r_conf >= 0) & ~c_over
+        # step 8 (reference): acceptance by the false-match probability
+        n_pyr = jnp.where(done3, 3, 4)
+        found = jnp.sum(jnp.where(done3, three, conf_ids) >= 0) - n_pyr
+        p_kernel = jnp.minimum(1.0, (t + 1) * binomial_tail(found, n - n_pyr, p_chance))
+        p_kernel = jnp.where(found > 0, p_kernel, 1.0)
+        if config.max_false_match is not None:
+            accept = p_kernel < config.max_false_match
+            saw_rej = saw_rej | ((done3 | done4) & ~accept)
+            done3, done4 = done3 & accept, done4 & accept
+        prob = jnp.where(done3 | done4, p_kernel, prob)
         status = jnp.where(unique & c_over, Status.OVERFLOW, status)
         status = jnp.where(done3 | done4, Status.IDENTIFIED, status)
         local = jnp.where(done3, three, jnp.where(done4, conf_ids, local))
         pyr = jnp.where(done3 | done4, jnp.stack([i, j, k, jnp.where(done3, -1, r_conf)]), pyr)
-        return t + 1, _next_kernel(gen, n, enhanced), saw_amb, status, local, pyr
+        return (t + 1, _next_kernel(gen, n, enhanced), saw_amb, saw_rej, status, local, pyr,
+                prob)
 
     def cond(st):
-        t, _, _, status, _, _ = st
+        t, status = st[0], st[4]
         return (status == RUNNING) & (t < limit)
 
-    init = (jnp.zeros((), jnp.int32), _first_kernel(), jnp.zeros((), bool),
-            jnp.asarray(RUNNING, jnp.int32), none_ids, jnp.full(4, -1, jnp.int32))
-    t, _, saw_amb, status, local, pyr = lax.while_loop(cond, body, init)
+    no = jnp.zeros((), bool)
+    init = (jnp.zeros((), jnp.int32), _first_kernel(), no, no, jnp.asarray(RUNNING, jnp.int32),
+            none_ids, jnp.full(4, -1, jnp.int32), jnp.ones(()))
+    t, _, saw_amb, saw_rej, status, local, pyr, prob = lax.while_loop(cond, body, init)
     exhausted = jnp.where(saw_amb, Status.AMBIGUOUS, Status.NO_MATCH)
-    status = jnp.where(status == RUNNING,
-                       jnp.where(limit < total, Status.GAVE_UP, exhausted), status)
+    ended = jnp.where(saw_rej, Status.REJECTED,
+                      jnp.where(limit < total, Status.GAVE_UP, exhausted))
+    status = jnp.where(status == RUNNING, ended, status)
     status = jnp.where(n < 3, Status.TOO_FEW_STARS, status).astype(jnp.int32)
     identified = status == Status.IDENTIFIED
     local = jnp.where(identified, local, -1)
@@ -457,7 +473,7 @@ def _identify_scene(db: DeviceDatabase, config: PyramidConfig, chunk: int, v, m,
     att = jnp.where(identified, att, jnp.nan)
     ids = jnp.full(n_max, -1, jnp.int32).at[order].set(local)
     kernel = jnp.where(identified & (pyr >= 0), order[jnp.maximum(pyr, 0)], -1)
-    return ids, status, t, att, kernel
+    return ids, status, t, att, kernel, jnp.where(identified, prob, 1.0)
 
 
 class Identification(eqx.Module):
@@ -472,6 +488,8 @@ class Identification(eqx.Module):
             identified.
         kernels: scene entries (i, j, k, r) of the confirmed pyramid (r = −1 for n = 3), −1
             unless identified, ``(B, 4)``.
+        false_match: the identification's false-match probability (``reference`` step 8), 1
+            unless identified (a mirror-image scene: its mirror's), ``(B,)``.
     """
 
     ids: Int[Array, "B n"]
@@ -479,6 +497,7 @@ class Identification(eqx.Module):
     n_kernels: Int[Array, " B"]
     attitudes: Float[Array, "B 3 3"]
     kernels: Int[Array, "B 4"]
+    false_match: Float[Array, " B"]
 
 
 @eqx.filter_jit
@@ -557,7 +576,26 @@ def identify(database: PairDatabase | DeviceDatabase, scenes,
         n = mask.shape[1]
         return Identification(jnp.zeros((0, n), jnp.int32), jnp.zeros(0, jnp.int32),
                               jnp.zeros(0, jnp.int32), jnp.zeros((0, 3, 3)),
-                              jnp.zeros((0, 4), jnp.int32))
+                              jnp.zeros((0, 4), jnp.int32), jnp.zeros(0))
+    out = _identify_parts(db, config, int(chunk), int(threads), v, m, c, mask)
+    if not config.mirror_test:
+        return out
+    # mirror test (reference module docstring): the same scenes with x negated
+    flipped = _identify_parts(db, config, int(chunk), int(threads),
+                              v * jnp.array([-1.0, 1.0, 1.0]), m, c, mask)
+    failed = ((out.status != Status.IDENTIFIED) & (out.status != Status.TOO_FEW_STARS)
+              & (out.status != Status.OVERFLOW))
+    mirror = failed & (flipped.status == Status.IDENTIFIED)
+    return Identification(
+        out.ids, jnp.where(mirror, Status.MIRROR_IMAGE, out.status).astype(jnp.int32),
+        out.n_kernels + jnp.where(failed, flipped.n_kernels, 0), out.attitudes, out.kernels,
+        jnp.where(mirror, flipped.false_match, out.false_match))
+
+
+def _identify_parts(db: DeviceDatabase, config: PyramidConfig, chunk: int, threads: int, v, m,
+                    c, mask) -> Identification:
+    """One pass of the batched identifier, the batch cut into ``threads`` parts."""
+    b = mask.shape[0]
     parts = max(1, min(int(threads), b))
     if parts == 1:
         return _identify_batch(db, config, int(chunk), v, m, c, mask)
@@ -582,7 +620,8 @@ def as_numpy(result: Identification) -> dict[str, np.ndarray]:
     """The fields of an ``Identification`` as numpy arrays (ids and kernels int64)."""
     return {"ids": np.asarray(result.ids, np.int64), "status": np.asarray(result.status),
             "n_kernels": np.asarray(result.n_kernels), "attitudes": np.asarray(result.attitudes),
-            "kernels": np.asarray(result.kernels, np.int64)}
+            "kernels": np.asarray(result.kernels, np.int64),
+            "false_match": np.asarray(result.false_match)}
 
 
 __all__ = ["DeviceDatabase", "Identification", "as_numpy", "band_capacity",

@@ -42,13 +42,24 @@ Algorithm (n = number of valid observed stars; i, j, k, r index the observed lis
 7. Remaining stars: every other observed star gets its unique candidate as in step 6 (against
    the identified triad), or −1 if it has none or several. A catalogue star claimed by several
    observed stars is withdrawn from all of them except a pyramid star (i, j, k, r) holding it.
-8. The attitude is the Wahba/SVD solution (``estimate_attitude``) of all identified stars,
+8. Acceptance (not in the thesis; off unless ``max_false_match`` is set): the confirmed
+   kernel's false-match probability P (``acceptance``: k stars identified beyond the pyramid's
+   3 or 4, of the n − 3 or n − 4 others, T = kernels tried so far, this one included) must be
+   below ``max_false_match``; otherwise the kernel is rejected and the next is tried. Every
+   identified scene reports its P (1 where not identified).
+9. The attitude is the Wahba/SVD solution (``estimate_attitude``) of all identified stars,
    equal weights; rows are tracker axes in the catalogue frame (as ``observe.Truth``).
 
-Outcome when no kernel is confirmed: ``GAVE_UP`` if ``max_kernels`` stopped the search before
-the sequence was exhausted; otherwise ``AMBIGUOUS`` if at least one tried kernel was ambiguous
-(step 5), else ``NO_MATCH``. ``OVERFLOW`` is never returned here (it is for the batched
-identifier's fixed capacities).
+Outcome when no kernel is accepted: ``REJECTED`` if a confirmed kernel failed acceptance;
+otherwise ``GAVE_UP`` if ``max_kernels`` stopped the search before the sequence was exhausted;
+otherwise ``AMBIGUOUS`` if at least one tried kernel was ambiguous (step 5), else ``NO_MATCH``.
+``OVERFLOW`` is never returned here (it is for the batched identifier's fixed capacities).
+
+Mirror test (``mirror_test``; not in the thesis): a scene that ends neither ``IDENTIFIED`` nor
+``TOO_FEW_STARS`` is identified again with every vector's x component negated (its mirror
+image); if that is ``IDENTIFIED`` the scene is ``MIRROR_IMAGE`` (no ids, no attitude: a sky
+seen only mirrored does not exist, it is a flipped readout or a mirror in the optics), with
+the mirrored pass's P. ``n_kernels`` then counts both passes.
 
 Filters: magnitude |m_obs − m_cat| < tol and colour |c_obs − c_cat| < tol (open intervals,
 §5.3.6); a NaN (unknown) catalogue value or observed colour passes (an observed magnitude is
@@ -70,6 +81,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..attitude import estimate_attitude
+from .acceptance import chance_identification_probability
 from .kernels import kernel_sequence
 from .kvector import kvector_query
 from .pairs import PairDatabase
@@ -89,6 +101,8 @@ class Status(IntEnum):
     TOO_FEW_STARS = 3
     GAVE_UP = 4
     OVERFLOW = 5  # batched identifier only: a fixed capacity was exceeded
+    REJECTED = 6  # a pyramid was confirmed, but no false-match probability below the threshold
+    MIRROR_IMAGE = 7  # not identified, but its mirror image is (flipped readout, a mirror)
 
 
 @dataclass(frozen=True)
@@ -115,6 +129,8 @@ class PyramidConfig:
     magnitude_tolerance: float | None = None
     colour_tolerances: tuple[float | None, ...] | None = None
     min_sep_deg: float | None = None
+    max_false_match: float | None = None
+    mirror_test: bool = False
 
     def __post_init__(self) -> None:
         if not self.tolerance_arcsec > 0:
@@ -125,6 +141,9 @@ class PyramidConfig:
             raise ValueError("max_kernels must be None or >= 1")
         if self.magnitude_tolerance is not None and not self.magnitude_tolerance > 0:
             raise ValueError("magnitude_tolerance must be None or positive")
+        if self.max_false_match is not None and not 0 < self.max_false_match <= 1:
+            raise ValueError(f"max_false_match must be None or in (0, 1], got "
+                             f"{self.max_false_match!r}")
         if self.colour_tolerances is not None:
             object.__setattr__(self, "colour_tolerances", tuple(self.colour_tolerances))
             if any(t is not None and not t > 0 for t in self.colour_tolerances):
@@ -164,6 +183,7 @@ class SceneResult:
     n_kernels: int
     attitude: np.ndarray
     kernel: tuple[int, int, int, int]
+    false_match: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -175,6 +195,7 @@ class ReferenceResults:
     n_kernels: np.ndarray  # (B,)
     attitudes: np.ndarray  # (B, 3, 3)
     kernels: np.ndarray  # (B, 4)
+    false_match: np.ndarray  # (B,)
 
 
 @lru_cache(maxsize=256)
@@ -319,9 +340,23 @@ def valid_entries(vectors, magnitudes, mask, config: PyramidConfig) -> np.ndarra
     return ok
 
 
+def pyramid_false_match(local: np.ndarray, n: int, confirmed: bool, n_catalogue: int,
+                        tolerance_arcsec: float, n_tried: int) -> float:
+    """Step 8's P for a confirmed kernel's identities ``local`` (scipy's binomial: the
+    oracle the batched identifier's jax.scipy betainc is checked against)."""
+    from scipy import stats
+
+    n_pyr = 4 if confirmed else 3
+    k = int(np.sum(local >= 0)) - n_pyr
+    if k <= 0:
+        return 1.0
+    p = chance_identification_probability(n_catalogue, tolerance_arcsec)
+    return float(min(1.0, n_tried * stats.binom.sf(k - 1, n - n_pyr, p)))
+
+
 def identify_scene(database: PairDatabase, vectors, magnitudes, colours=None, mask=None,
                    config: PyramidConfig = PyramidConfig()) -> SceneResult:
-    """Identify one scene with the reference Pyramid (module docstring).
+    """Identify one scene with the reference Pyramid (module docstring), mirror test included.
 
     Args:
         database: ``build_database(...)``.
@@ -332,6 +367,20 @@ def identify_scene(database: PairDatabase, vectors, magnitudes, colours=None, ma
             (or magnitude, under the magnitude filter) counts as masked (module docstring).
         config: the switches.
     """
+    res = _identify_once(database, vectors, magnitudes, colours, mask, config)
+    if not config.mirror_test or res.status in (Status.IDENTIFIED, Status.TOO_FEW_STARS):
+        return res
+    flipped = np.asarray(vectors, dtype=np.float64) * np.array([-1.0, 1.0, 1.0])
+    mirrored = _identify_once(database, flipped, magnitudes, colours, mask, config)
+    tried = res.n_kernels + mirrored.n_kernels
+    if mirrored.status == Status.IDENTIFIED:
+        return SceneResult(res.ids, Status.MIRROR_IMAGE, tried, res.attitude, res.kernel,
+                           mirrored.false_match)
+    return SceneResult(res.ids, res.status, tried, res.attitude, res.kernel, res.false_match)
+
+
+def _identify_once(database: PairDatabase, vectors, magnitudes, colours, mask,
+                   config: PyramidConfig) -> SceneResult:
     vectors = np.asarray(vectors, dtype=np.float64)
     n_entries = len(vectors)
     magnitudes = np.asarray(magnitudes, dtype=np.float64)
@@ -359,7 +408,7 @@ def identify_scene(database: PairDatabase, vectors, magnitudes, colours=None, ma
     sc = _Scene(database, v, m, c, config)
     seq = _sequence(config.kernel_kind, n)
     limit = len(seq) if config.max_kernels is None else min(config.max_kernels, len(seq))
-    saw_ambiguous = False
+    saw_ambiguous = saw_rejected = False
     for t in range(limit):
         i, j, k = (int(x) for x in seq[t])
         tri = sc.triangles(i, j, k)
@@ -390,12 +439,19 @@ def identify_scene(database: PairDatabase, vectors, magnitudes, colours=None, ma
             for r, s in found.items():
                 local[r] = s
             _withdraw_conflicts(local, (i, j, k, r_conf))
+        prob = pyramid_false_match(local, n, r_conf >= 0, database.n_stars,
+                                   config.tolerance_arcsec, t + 1)
+        if config.max_false_match is not None and not prob < config.max_false_match:
+            saw_rejected = True
+            continue  # step 8: not accepted, next kernel
         ids[valid] = local
         got = local >= 0
         att = estimate_attitude(v[got], database.vectors[local[got]])
         pyramid = tuple(int(valid[x]) if x >= 0 else -1 for x in (i, j, k, r_conf))
-        return SceneResult(ids, Status.IDENTIFIED, t + 1, att, pyramid)
-    if limit < len(seq):
+        return SceneResult(ids, Status.IDENTIFIED, t + 1, att, pyramid, prob)
+    if saw_rejected:
+        status = Status.REJECTED
+    elif limit < len(seq):
         status = Status.GAVE_UP
     else:
         status = Status.AMBIGUOUS if saw_ambiguous else Status.NO_MATCH
@@ -424,7 +480,7 @@ def identify_reference(database: PairDatabase, scenes,
     b, n_max = mask.shape
     out = ReferenceResults(np.full((b, n_max), -1, np.int64), np.zeros(b, np.int64),
                            np.zeros(b, np.int64), np.full((b, 3, 3), np.nan),
-                           np.full((b, 4), -1, np.int64))
+                           np.full((b, 4), -1, np.int64), np.ones(b))
     for s in range(b):
         res = identify_scene(database, vec[s], mag[s], col[s], mask[s], config)
         out.ids[s] = res.ids
@@ -432,4 +488,5 @@ def identify_reference(database: PairDatabase, scenes,
         out.n_kernels[s] = res.n_kernels
         out.attitudes[s] = res.attitude
         out.kernels[s] = res.kernel
+        out.false_match[s] = res.false_match
     return out

@@ -1,0 +1,36 @@
+"""The chance-identification model behind a Pyramid identification's false-match probability
+(``false_match``'s binomial model applied to the identifier's own step 7).
+
+After a confirmed pyramid (triad + fourth star) the identifier assigns every other observed
+star the unique catalogue star whose separations to the triad's three stars all match within
+δθ (``reference`` step 7). Under a wrong attitude an observed direction gets such a star by
+chance when one lies in the intersection of three annuli of half-width δθ around the triad's
+stars: a region of area ≈ (2δθ)² (the bands cross at the predicted position; two of them at a
+right angle bound a 2δθ × 2δθ square, the third only trims it). With the identification
+catalogue's mean density ρ = N / 4π a tested star is identified by chance with probability
+
+    p = 1 − exp(−ρ (2δθ)²),
+
+and with k of the n observed stars beyond the pyramid identified the false-match probability
+is P = T · P(X ≥ k), X ~ Binomial(n, p), T the kernels tried (a Bonferroni bound over the
+hypotheses the search looked at), 1 when k = 0 (nothing beyond the pyramid checked it). The
+model ignores the clustering of catalogue stars and the real intersection's shape; the
+calibration experiment measures how far that moves it. Plain Python: the reference identifier
+(numpy, scipy) and the batched one (JAX) both take p from here.
+"""
+
+from __future__ import annotations
+
+import math
+
+ARCSEC = math.pi / (180 * 3600)
+
+
+def chance_identification_probability(n_catalogue: int, tolerance_arcsec: float) -> float:
+    """p = 1 − exp(−ρ (2δθ)²), ρ = N/4π (module docstring)."""
+    rho = n_catalogue / (4 * math.pi)
+    d = 2 * tolerance_arcsec * ARCSEC
+    return -math.expm1(-rho * d * d)
+
+
+__all__ = ["chance_identification_probability"]

@@ -1,0 +1,103 @@
+"""Acceptance by the false-match probability and the mirror test (reference steps 8 and the
+mirror test): the batched identifier equals the reference, P matches scipy's binomial, a
+mirrored sky is reported as MIRROR_IMAGE exactly where the true sky is identified, and
+random-point scenes are not accepted more often than the threshold allows."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import numpy as np
+import pytest
+from scipy import stats
+
+from startrack_jax import observe as ob
+from startrack_jax.montecarlo import thesis_setup
+from startrack_jax.starid import PyramidConfig, Status, identify, identify_reference
+from startrack_jax.starid import pyramid as pyr
+
+from .test_starid_pyramid import assert_same
+
+CONFIG = dataclasses.replace(PyramidConfig.v03(), colour_tolerances=None,
+                             max_false_match=1e-3, mirror_test=True)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return thesis_setup("magnitude", CONFIG)
+
+
+def _random_points(n_scenes: int, n: int, seed: int) -> ob.Scenes:
+    rng = np.random.default_rng(seed)
+    half = math.tan(math.radians(25.457 / 2))
+    uv = rng.uniform(-half, half, (n_scenes, n, 2))
+    v = np.concatenate([uv, np.ones((n_scenes, n, 1))], -1)
+    v /= np.linalg.norm(v, axis=-1, keepdims=True)
+    m = np.sort(rng.uniform(1.0, 5.0, (n_scenes, n)), axis=1)
+    return ob.Scenes.from_arrays(v, m, np.ones((n_scenes, n), bool))
+
+
+def _mirrored(scenes: ob.Scenes) -> ob.Scenes:
+    return ob.Scenes(scenes.vectors * np.array([-1.0, 1.0, 1.0]), scenes.magnitudes,
+                     scenes.colours, scenes.mask)
+
+
+def test_batched_equals_reference(setup):
+    sc, _ = ob.simulate(setup.index, setup.observation, jax.random.PRNGKey(5), 120)
+    for scenes in (sc, _mirrored(sc), _random_points(60, 10, 1)):
+        out = identify(setup.database, scenes, CONFIG)
+        ref = identify_reference(setup.database, scenes, CONFIG)
+        assert_same(ref, out)
+        np.testing.assert_allclose(pyr.as_numpy(out)["false_match"], ref.false_match,
+                                   rtol=1e-9, atol=1e-300)
+
+
+def test_mirror_image_exactly_where_the_true_sky_is_identified(setup):
+    sc, _ = ob.simulate(setup.index, setup.observation, jax.random.PRNGKey(6), 400)
+    true = pyr.as_numpy(identify(setup.database, sc, CONFIG))
+    mirror = pyr.as_numpy(identify(setup.database, _mirrored(sc), CONFIG))
+    # the mirror pass of a mirrored scene is the true scene: MIRROR_IMAGE exactly where the
+    # true sky is identified, unless the mirrored scene itself is identified ...
+    own = mirror["status"] == Status.IDENTIFIED
+    np.testing.assert_array_equal((mirror["status"] == Status.MIRROR_IMAGE)[~own],
+                                  (true["status"] == Status.IDENTIFIED)[~own])
+    # ... which happens only for a star pattern that is its own mirror image to within δθ:
+    # most of the catalogue stars it finds are those of the true sky
+    for s in np.flatnonzero(own):
+        got = set(mirror["ids"][s][mirror["ids"][s] >= 0].tolist())
+        assert len(got & set(true["ids"][s].tolist())) >= 0.5 * len(got)
+    assert np.mean(true["status"] == Status.IDENTIFIED) > 0.9  # identifiable thesis scenes
+
+
+def test_false_match_probability_formula(setup):
+    sc, _ = ob.simulate(setup.index, setup.observation, jax.random.PRNGKey(7), 50)
+    out = pyr.as_numpy(identify(setup.database, sc, dataclasses.replace(
+        CONFIG, max_false_match=None, mirror_test=False)))
+    from startrack_jax.starid.acceptance import chance_identification_probability
+
+    p = chance_identification_probability(setup.database.n_stars, CONFIG.tolerance_arcsec)
+    for s in np.flatnonzero(out["status"] == Status.IDENTIFIED)[:10]:
+        n = int(np.sum(np.asarray(sc.mask[s])))
+        k = int(np.sum(out["ids"][s] >= 0)) - 4
+        want = 1.0 if k <= 0 else min(1.0, out["n_kernels"][s] * stats.binom.sf(k - 1, n - 4, p))
+        assert out["false_match"][s] == pytest.approx(want, rel=1e-9)
+
+
+def test_random_points_accepted_no_more_than_the_threshold_allows(setup):
+    # calibration in the conservative direction: among N scenes with no true star, accepted
+    # answers are all wrong; their number must stay within the binomial 99.9 % bound of
+    # N × threshold (a P that is not optimistic)
+    n_scenes, alpha = 3000, 1e-2
+    cfg = dataclasses.replace(CONFIG, max_false_match=alpha, mirror_test=False)
+    out = identify(setup.database, _random_points(n_scenes, 10, 2), cfg)
+    accepted = int(np.sum(np.asarray(out.status) == Status.IDENTIFIED))
+    assert accepted <= stats.binom.ppf(0.999, n_scenes, alpha)
+
+
+def test_bad_threshold():
+    with pytest.raises(ValueError, match="max_false_match"):
+        PyramidConfig(max_false_match=0.0)
+    with pytest.raises(ValueError, match="max_false_match"):
+        PyramidConfig(max_false_match=1.5)
