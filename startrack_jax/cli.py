@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -29,7 +30,8 @@ from .results import (
 DEFAULT_EXPERIMENTS = Path("experiments")
 
 
-def run_experiment(path: str | Path, quick: bool = False, out: str | Path = "results") -> dict:
+def run_experiment(path: str | Path, quick: bool = False, out: str | Path = "results",
+                   scheduler: str | None = None, workers: int | None = None) -> dict:
     """Run one config: compute, print the comparison table, write ``out/<name>/``.
 
     Returns the comparison rows, the path of the result JSON and the ``[expected]``
@@ -49,6 +51,12 @@ def run_experiment(path: str | Path, quick: bool = False, out: str | Path = "res
     resolved = config.resolved_params(quick)
     params = parse_params(params_cls, resolved, where=str(path))
     params = place_outputs(params, Path(out), str(path))  # checkpoint folders under --out
+    if scheduler or workers:
+        names = {f.name for f in dataclasses.fields(params)}
+        if not {"scheduler", "workers"} <= names:
+            raise UsageError(f"{path}: --scheduler/--workers: this experiment ({config.kind}) "
+                             "does not run on Dask")
+        params = dataclasses.replace(params, scheduler=scheduler or "", workers=workers or 0)
     out_dir = writable_dir(Path(out) / config.name)  # before computing, not after
     start = time.perf_counter()
     result = runner(params, config.seed)
@@ -70,7 +78,11 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run one experiment config")
-    run.add_argument("config")
+    run.add_argument("config", help="an experiment config (experiments/<name>.toml)")
+    run.add_argument("--scheduler", default=None,
+                     help="Dask scheduler address: Monte Carlo chunks run on that cluster")
+    run.add_argument("--workers", type=int, default=None,
+                     help="run Monte Carlo chunks on a local Dask cluster of N processes")
     rep = sub.add_parser("reproduce", help="run every config in the experiments folder")
     rep.add_argument("--experiments", default=str(DEFAULT_EXPERIMENTS))
     for p in (run, rep):
@@ -100,7 +112,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "solve":
             return cli_solve.run(args)
         if args.command == "run":
-            return 2 if run_experiment(args.config, args.quick, args.out)["unknown"] else 0
+            done = run_experiment(args.config, args.quick, args.out, args.scheduler, args.workers)
+            return 2 if done["unknown"] else 0
         configs = sorted(Path(args.experiments).glob("*.toml"))
         if not configs:
             print(f"no experiment configs in {args.experiments}", file=sys.stderr)

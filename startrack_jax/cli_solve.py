@@ -45,6 +45,9 @@ def add_parser(sub) -> None:
     p.add_argument("--threshold", type=float, default=1e-9,
                    help="accept only a false-match probability below this (default 1e-9)")
     p.add_argument("--cache", default=None, help="database cache folder, or 'none'")
+    p.add_argument("--extractor", choices=("mesh", "thesis"), default="mesh",
+                   help="star extraction: mesh background (real frames; default) or the "
+                   "thesis' flat-background extractor (§3.6.3)")
 
 
 def _check(args) -> None:
@@ -89,7 +92,8 @@ def run(args) -> int:
             kw = {"fov_deg": args.fov} if args.fov is not None else {
                 "fov_range_deg": tuple(args.fov_range)}
             databases[shape] = solver_databases(shape, epoch=epoch, cache_dir=cache, **kw)
-        solution = solve_image(frame.pixels, databases[shape], config, frame.saturation)
+        solution = solve_image(frame.pixels, databases[shape], config, frame.saturation,
+                               args.extractor)
         _print(args, name, solution)
         if args.plot is not None and solution.solved:
             from .solve.overlay import save_overlay

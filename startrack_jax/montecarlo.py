@@ -36,7 +36,6 @@ import dataclasses
 import functools
 import hashlib
 import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,6 +59,7 @@ from .checkpoints import (
 )
 from .checkpoints import plan as _plan
 from .errors import UsageError
+from .montecarlo_dask import chunk_results
 from .starid.pairs import PairDatabase, build_database
 from .starid.pyramid import identify
 from .starid.reference import PyramidConfig, Status
@@ -367,7 +367,7 @@ class MonteCarloResult:
 
 def run_monte_carlo(setup: MonteCarloSetup, n_scenes: int, seed: int, chunk: int = 1000,
                     out_dir: str | Path | None = None, progress: bool = True,
-                    max_chunks: int | None = None) -> MonteCarloResult:
+                    max_chunks: int | None = None, client: Any = None) -> MonteCarloResult:
     """Run (or resume, or extend) the Monte Carlo of ``setup`` over scenes 0 … n − 1.
 
     Args:
@@ -379,6 +379,8 @@ def run_monte_carlo(setup: MonteCarloSetup, n_scenes: int, seed: int, chunk: int
         progress: tqdm progress bar.
         max_chunks: stop after computing this many new chunks (an interrupted run; the result
             then covers only the chunks done, ``n_scenes`` is their scene count).
+        client: a ``dask.distributed.Client``: chunks run as its tasks (``montecarlo_dask``);
+            checkpoints and totals are those of a run in this process, bit for bit.
 
     Raises:
         UsageError (a ``ValueError``): ``n_scenes``, ``chunk``, ``seed`` or ``max_chunks`` not
@@ -404,45 +406,47 @@ def run_monte_carlo(setup: MonteCarloSetup, n_scenes: int, seed: int, chunk: int
                 observation=repr(dataclasses.replace(setup.observation, curves=None)),
                 edges_arcsec=HIST_EDGES_ARCSEC.tolist()))
         return _run_plan(setup, seed, fp, _plan(existing, n_scenes, chunk), n_scenes, chunk,
-                         out, progress, max_chunks)
+                         out, progress, max_chunks, client)
 
 
 def _run_plan(setup: MonteCarloSetup, seed: int, fp: str, plan, n_scenes: int, chunk: int,
-              out: Path | None, progress: bool, max_chunks: int | None) -> MonteCarloResult:
+              out: Path | None, progress: bool, max_chunks: int | None,
+              client: Any = None) -> MonteCarloResult:
     key = jax.random.PRNGKey(seed)
-    todo = sum(e - s for s, e, p in plan if p is None)
-    if todo:  # compile the simulator and identifier outside the timed chunks
+    todo = [(s, e) for s, e, p in plan if p is None]
+    todo = todo if max_chunks is None else todo[:max_chunks]
+    if todo and client is None:  # compile the simulator and identifier outside timed chunks
         warm = ob.simulate(setup.index, setup.observation, key, setup.block)[0]
         size = min(chunk, n_scenes)
         tiled = jax.tree.map(lambda x: np.resize(np.asarray(x), (size,) + x.shape[1:]), warm)
         jax.block_until_ready(setup.identifier(setup.database, tiled, setup.pyramid).status)
     counts = dict.fromkeys(COUNT_KEYS, 0)
     hist = np.zeros(len(HIST_EDGES_ARCSEC) - 1, np.int64)
-    seconds, used, computed, new_chunks = 0.0, [], 0, 0
-    bar = tqdm(total=n_scenes, initial=n_scenes - todo, unit="scene", disable=not progress,
+    seconds, used, done = 0.0, [], {}
+    n_todo = sum(e - s for s, e, p in plan if p is None)
+    bar = tqdm(total=n_scenes, initial=n_scenes - n_todo, unit="scene", disable=not progress,
                desc="Monte Carlo", dynamic_ncols=True)
-    try:
-        for s, e, p in plan:
-            if p is not None:
-                c, h, dt = load_chunk(p, fp, s, e, COUNT_KEYS, len(hist))
-            else:
-                if max_chunks is not None and new_chunks >= max_chunks:
-                    break
-                t0 = time.perf_counter()
-                c, h = run_chunk(setup, key, s, e)
-                dt = time.perf_counter() - t0
-                if out is not None:
-                    write_chunk(out / chunk_name(s, e), chunk_payload(fp, s, e, c, h, dt))
-                computed += e - s
-                new_chunks += 1
-                bar.update(e - s)
-            for k in COUNT_KEYS:
-                counts[k] += int(c[k])
-            hist += h
-            seconds += float(dt)
-            used.append((s, e))
+    try:  # each finished chunk is checkpointed at once, wherever it ran
+        for (s, e), (c, h, dt) in chunk_results(run_chunk, setup, key, todo, client):
+            if out is not None:
+                write_chunk(out / chunk_name(s, e), chunk_payload(fp, s, e, c, h, dt))
+            done[(s, e)] = (c, h, dt)
+            bar.update(e - s)
     finally:
         bar.close()
+    for s, e, p in plan:  # tallies in plan order: exact, whatever the completion order
+        if p is not None:
+            c, h, dt = load_chunk(p, fp, s, e, COUNT_KEYS, len(hist))
+        elif (s, e) in done:
+            c, h, dt = done[(s, e)]
+        else:
+            break  # max_chunks reached
+        for k in COUNT_KEYS:
+            counts[k] += int(c[k])
+        hist += h
+        seconds += float(dt)
+        used.append((s, e))
+    computed = sum(e - s for s, e in done)
     n_done = sum(e - s for s, e in used)
     return MonteCarloResult(n_done, counts, hist, HIST_EDGES_ARCSEC.copy(), seconds,
                             tuple(used), computed)

@@ -8,6 +8,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from startrack_jax.montecarlo import run_monte_carlo, thesis_setup
+from startrack_jax.montecarlo_dask import client_for
 from startrack_jax.starid import PyramidConfig, identify, identify_reference
 
 from ..results import RunResult
@@ -39,6 +40,9 @@ class PyramidMonteCarlo:
             same outcomes, ~20× slower).
         curves: observation curves, "analytic" (§5.4.2 anchors) or "image" (measured on
             rendered STAR-1000 frames, ``sensor.curves``).
+        scheduler: a Dask scheduler's address: chunks run as its tasks (``montecarlo_dask``);
+            "": in this process. Set by ``startrack run --scheduler``, not in configs.
+        workers: a local Dask cluster of this many worker processes (``--workers``); 0: none.
     """
 
     n_scenes: int = 1_000_000
@@ -54,6 +58,8 @@ class PyramidMonteCarlo:
     checkpoint_dir: str = ""
     identifier: str = "jax"
     curves: str = "analytic"
+    scheduler: str = ""
+    workers: int = 0
 
     def __post_init__(self) -> None:
         if self.identifier not in IDENTIFIERS:
@@ -77,8 +83,9 @@ def run_pyramid_monte_carlo(p: PyramidMonteCarlo, seed: int) -> RunResult:
     setup = thesis_setup(p.order, p.pyramid(), p.false_star_rate,
                          tolerance_arcsec=p.tolerance_arcsec, curves=p.curves,
                          identifier=IDENTIFIERS[p.identifier])
-    res = run_monte_carlo(setup, p.n_scenes, seed, chunk=p.chunk,
-                          out_dir=p.checkpoint_dir or None, progress=True)
+    with client_for(p.scheduler or None, p.workers or None) as client:
+        res = run_monte_carlo(setup, p.n_scenes, seed, chunk=p.chunk,
+                              out_dir=p.checkpoint_dir or None, progress=True, client=client)
     q = {k: float(v) for k, v in res.rates().items()}
     q["scenes"] = float(res.n_scenes)
     q["scenes scored"] = float(res.counts["scored"])

@@ -16,8 +16,10 @@ threshold for the whole frame. Real frames have gradients, vignetting and sky gl
    sum; ``saturated`` flags a cluster whose peak reaches the saturation level (its centroid is
    kept but less accurate: solvers down-weight it).
 
-All numpy/scipy: on a 2-core CPU this is ~10 ms per 1024 × 768 frame; the jit-compiled JAX
-extractor of ``sensor`` remains the thesis' one (``method="thesis"``).
+All numpy/scipy: on a 2-core CPU this is ~10 ms per 1024 × 768 frame. The thesis' own
+extractor (§3.6.3, one flat background: ``sensor.extract_stars``, jit-compiled JAX) is kept as
+an option: ``thesis_stars`` gives its output in this module's form (``solve_image(...,
+extractor="thesis")``, ``startrack solve --extractor thesis``).
 """
 
 from __future__ import annotations
@@ -154,4 +156,21 @@ def extract_real_stars(image: np.ndarray, saturation: float = np.inf, *, k_sigma
         background=float(np.median(mu)), noise=float(np.median(sigma)))
 
 
-__all__ = ["ExtractedStars", "background_mesh", "extract_real_stars"]
+def thesis_stars(image: np.ndarray, saturation: float = np.inf, *, k_sigma: float = 5.0,
+                 max_stars: int = 256) -> ExtractedStars:
+    """The §3.6.3 extractor (``sensor.extract_stars``: 32 × 34 background samples less the 64
+    brightest, μ + 5σ, clusters of 3–200 pixels) as ``ExtractedStars``, brightest first."""
+    from ..sensor.processing import extract_stars
+
+    st = extract_stars(np.asarray(image, np.float64), max_stars=max_stars, k_sigma=k_sigma)
+    keep = np.asarray(st.mask)
+    flux = np.asarray(st.brightness)[keep]
+    order = np.argsort(-flux, kind="stable")
+    b_r = float(np.asarray(st.background.mean))
+    peak = (np.asarray(st.peak)[keep] + b_r)[order]
+    return ExtractedStars(np.asarray(st.x)[keep][order], np.asarray(st.y)[keep][order],
+                          flux[order], peak, np.asarray(st.n_pixels)[keep][order],
+                          peak >= saturation, b_r, float(np.asarray(st.background.std)))
+
+
+__all__ = ["ExtractedStars", "background_mesh", "extract_real_stars", "thesis_stars"]

@@ -31,7 +31,7 @@ from ..attitude import estimate_attitude
 from ..projection import CameraGeometry, pixel_to_vector
 from ..starid.kernels import kernel_sequence
 from .database import SolverDatabase
-from .extraction import ExtractedStars, extract_real_stars
+from .extraction import ExtractedStars, extract_real_stars, thesis_stars
 from .refinement import pad, refine
 from .solution import MIRROR_IMAGE, NOT_SOLVED, SOLVED, Solution, sky_angles
 from .triangles import confirm, triangle_candidates
@@ -254,10 +254,17 @@ def solve_stars(stars: ExtractedStars, width: int, height: int,
 
 
 def solve_image(image: np.ndarray, databases: list[SolverDatabase],
-                config: SolverConfig = SolverConfig(), saturation: float = np.inf) -> Solution:
-    """Extraction then ``solve_stars``; ``time_s`` and ``timings`` include the extraction."""
+                config: SolverConfig = SolverConfig(), saturation: float = np.inf,
+                extractor: str = "mesh") -> Solution:
+    """Extraction then ``solve_stars``; ``time_s`` and ``timings`` include the extraction.
+
+    ``extractor``: "mesh" (``extract_real_stars``, for real frames) or "thesis" (§3.6.3,
+    ``thesis_stars``: one flat background)."""
+    if extractor not in ("mesh", "thesis"):
+        raise ValueError(f"extractor must be 'mesh' or 'thesis', not {extractor!r}")
     t0 = time.perf_counter()
-    stars = extract_real_stars(image, saturation)
+    extract = extract_real_stars if extractor == "mesh" else thesis_stars
+    stars = extract(image, saturation)
     t_extract = time.perf_counter() - t0
     h, w = np.shape(image)
     sol = solve_stars(stars, w, h, databases, config)

@@ -501,8 +501,13 @@ class Identification(eqx.Module):
 
 
 @eqx.filter_jit
-def _identify_batch(db: DeviceDatabase, config: PyramidConfig, chunk: int, v, m, c, mask):
-    out = lax.map(lambda x: _identify_scene(db, config, chunk, *x), (v, m, c, mask))
+def _identify_batch(db: DeviceDatabase, config: PyramidConfig, chunk: int, v, m, c, mask,
+                    vectorise: bool = False):
+    def one(*x):
+        return _identify_scene(db, config, chunk, *x)
+
+    out = jax.vmap(one)(v, m, c, mask) if vectorise else lax.map(lambda x: one(*x),
+                                                                  (v, m, c, mask))
     return Identification(*out)
 
 
@@ -522,7 +527,8 @@ def _prepared(database: PairDatabase, tolerance: float, capacity: int | None) ->
 
 def identify(database: PairDatabase | DeviceDatabase, scenes,
              config: PyramidConfig = PyramidConfig(), *, capacity: int | None = None,
-             chunk: int = 64, threads: int = 2) -> Identification:
+             chunk: int = 64, threads: int = 2, vectorise: bool | None = None
+             ) -> Identification:
     """Identify a batch of scenes with the batched Pyramid (module docstring; the rules are
     ``reference.py``'s).
 
@@ -540,6 +546,10 @@ def identify(database: PairDatabase | DeviceDatabase, scenes,
             scenes), run concurrently from host threads — XLA's CPU runtime runs one program
             on one core, so this is how a CPU's cores are used. Every scene is computed by
             the same compiled per-scene loop, so results do not depend on the batch.
+        vectorise: vmap the scenes (every while loop then runs to the batch's longest: the
+            accelerator layout) instead of ``lax.map`` + host threads (the CPU layout, where
+            vmapped scenes measured 2–10× slower); default: vmap unless the default backend
+            is the CPU. Outcomes are identical either way (tested).
 
     Raises:
         ValueError: shapes that disagree, more colour tolerances than colour columns, or a
@@ -577,12 +587,14 @@ def identify(database: PairDatabase | DeviceDatabase, scenes,
         return Identification(jnp.zeros((0, n), jnp.int32), jnp.zeros(0, jnp.int32),
                               jnp.zeros(0, jnp.int32), jnp.zeros((0, 3, 3)),
                               jnp.zeros((0, 4), jnp.int32), jnp.zeros(0))
-    out = _identify_parts(db, config, int(chunk), int(threads), v, m, c, mask)
+    if vectorise is None:
+        vectorise = jax.default_backend() != "cpu"
+    common = (db, config, int(chunk), int(threads), bool(vectorise))
+    out = _identify_parts(*common, v, m, c, mask)
     if not config.mirror_test:
         return out
     # mirror test (reference module docstring): the same scenes with x negated
-    flipped = _identify_parts(db, config, int(chunk), int(threads),
-                              v * jnp.array([-1.0, 1.0, 1.0]), m, c, mask)
+    flipped = _identify_parts(*common, v * jnp.array([-1.0, 1.0, 1.0]), m, c, mask)
     failed = ((out.status != Status.IDENTIFIED) & (out.status != Status.TOO_FEW_STARS)
               & (out.status != Status.OVERFLOW))
     mirror = failed & (flipped.status == Status.IDENTIFIED)
@@ -592,13 +604,14 @@ def identify(database: PairDatabase | DeviceDatabase, scenes,
         jnp.where(mirror, flipped.false_match, out.false_match))
 
 
-def _identify_parts(db: DeviceDatabase, config: PyramidConfig, chunk: int, threads: int, v, m,
-                    c, mask) -> Identification:
-    """One pass of the batched identifier, the batch cut into ``threads`` parts."""
+def _identify_parts(db: DeviceDatabase, config: PyramidConfig, chunk: int, threads: int,
+                    vectorise: bool, v, m, c, mask) -> Identification:
+    """One pass of the batched identifier, the batch cut into ``threads`` parts (one part
+    when vectorised)."""
     b = mask.shape[0]
-    parts = max(1, min(int(threads), b))
+    parts = 1 if vectorise else max(1, min(int(threads), b))
     if parts == 1:
-        return _identify_batch(db, config, int(chunk), v, m, c, mask)
+        return _identify_batch(db, config, int(chunk), v, m, c, mask, vectorise)
     per = -(-b // parts)
     pad = per * parts - b
 

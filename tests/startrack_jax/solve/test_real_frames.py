@@ -147,3 +147,15 @@ def test_rough_fov_hint_solves(hint, frames, cache):
     dbs = solver_databases((768, 1024), fov_deg=hint, epoch=EPOCH, cache_dir=cache)
     _check_against_reference(solve_image(frames[name].pixels, dbs,
                                          saturation=frames[name].saturation), REFERENCE[name])
+
+
+def test_thesis_extractor_is_an_option(frames, fov_databases):
+    # the §3.6.3 flat-background extractor also solves a frame, from fewer stars
+    name = sorted(REFERENCE)[2]
+    f = frames[name]
+    thesis = solve_image(f.pixels, fov_databases, saturation=f.saturation, extractor="thesis")
+    mesh = solve_image(f.pixels, fov_databases, saturation=f.saturation)
+    _check_against_reference(thesis, REFERENCE[name])
+    assert thesis.n_extracted < mesh.n_extracted
+    with pytest.raises(ValueError, match="extractor"):
+        solve_image(f.pixels, fov_databases, extractor="sep")

@@ -1,0 +1,170 @@
+"""Calibration of the identifier's false-match probability on hostile scenes (not in the
+thesis): does P promise no more than it keeps?
+
+P (``starid.acceptance``) is a p-value: for a wrong attitude, Pr(P ≤ α) ≤ α should hold. On
+scene sets where every identification is wrong (random points, a mirrored sky) or where wrong
+ones are known from the truth (gross: attitude error > 1°; thesis scenes with false stars, a
+scale error), the runner counts the wrong answers with P ≤ α for every decade α and compares
+the observed rate (per scene, with its Clopper–Pearson 95 % interval) with α. "Optimism" is
+the observed rate over α in a decade with at least ``min_events`` wrong answers; the model
+must not be optimistic by more than 2× (issue 11). Then the Table 5.9 configuration with and
+without acceptance at ``threshold``: success, strict (a wrong star) and gross rates.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import jax
+import matplotlib.pyplot as plt
+import numpy as np
+from scipy import stats
+
+from startrack_jax import observe as ob
+from startrack_jax.montecarlo import attitude_errors, thesis_setup
+from startrack_jax.results import RunResult
+from startrack_jax.starid import PyramidConfig, Status, identify
+
+DECADES = tuple(10.0 ** -k for k in range(1, 13))
+
+
+@dataclass(frozen=True)
+class FalseMatchCalibration:
+    """Attributes:
+        n_scenes: scenes per hostile set. n_points: random points per random-point scene.
+        false_star_rate: mean false stars per scene of the "false stars" set.
+        scale_error: relative scale error of the "wrong scale" set.
+        threshold: acceptance threshold of the before/after comparison.
+        min_events: wrong answers a decade needs to count in the optimism factor.
+        chunk: scenes per simulate/identify call.
+    """
+
+    n_scenes: int = 2_000_000
+    n_points: int = 10
+    false_star_rate: float = 10.0
+    scale_error: float = 0.02
+    threshold: float = 1e-3
+    min_events: int = 10
+    chunk: int = 20_000
+
+
+def _random_points(rng: np.random.Generator, n: int, k: int, fov_deg: float) -> ob.Scenes:
+    half = math.tan(math.radians(fov_deg / 2))
+    v = np.concatenate([rng.uniform(-half, half, (n, k, 2)), np.ones((n, k, 1))], -1)
+    v /= np.linalg.norm(v, axis=-1, keepdims=True)
+    m = np.sort(rng.uniform(1.0, 5.0, (n, k)), axis=1)
+    # colours unknown (NaN passes the colour filters, as for a monochrome tracker)
+    return ob.Scenes.from_arrays(v, m, np.ones((n, k), bool), np.full((n, k, 2), np.nan))
+
+
+def _rescaled(scenes: ob.Scenes, factor: float) -> ob.Scenes:
+    v = np.asarray(scenes.vectors)
+    z = np.where(np.abs(v[..., 2:]) > 0, v[..., 2:], 1.0)
+    w = np.concatenate([v[..., :2] / z * factor, np.ones_like(z)], -1)
+    w /= np.linalg.norm(w, axis=-1, keepdims=True)
+    return ob.Scenes(np.where(np.asarray(scenes.mask)[..., None], w, v), scenes.magnitudes,
+                     scenes.colours, scenes.mask)
+
+
+def _mirrored(scenes: ob.Scenes) -> ob.Scenes:
+    return ob.Scenes(np.asarray(scenes.vectors) * np.array([-1.0, 1.0, 1.0]),
+                     scenes.magnitudes, scenes.colours, scenes.mask)
+
+
+def _chunk_outcomes(setup, cfg, scenes, truth):
+    """(P of each identified scene or inf, gross wrong, strict wrong, identified)."""
+    res = identify(setup.database, scenes, cfg)
+    status = np.asarray(res.status)
+    ok = status == Status.IDENTIFIED
+    p = np.where(ok, np.asarray(res.false_match), np.inf)
+    if truth is None:  # no true sky: every answer is wrong
+        return p, ok, ok, ok
+    err = np.full(len(ok), np.nan)
+    err[ok] = attitude_errors(np.asarray(truth.attitudes)[ok], np.asarray(res.attitudes)[ok])
+    gross = ok & (np.degrees(err) > 1.0)
+    rows = np.asarray(truth.ids)
+    true_id = np.where(rows >= 0, setup.id_map[np.maximum(rows, 0)], -1)
+    ids = np.asarray(res.ids)
+    strict = ok & np.any((ids >= 0) & (ids != true_id), axis=1)
+    return p, gross, strict, ok
+
+
+def run_false_match_calibration(p: FalseMatchCalibration, seed: int) -> RunResult:
+    base = PyramidConfig.v03()
+    setup = thesis_setup("magnitude", base)
+    fov = setup.observation.fov_deg
+    rng = np.random.default_rng(seed)
+    key = jax.random.PRNGKey(seed)
+    noisy = dataclasses.replace(setup.observation,
+                                false_stars=ob.FalseStars(rate=p.false_star_rate))
+    def simulated(obs, start, n):
+        return ob.simulate(setup.index, obs, key, n, start=start)
+
+    def rescaled(start, n):
+        scenes, truth = simulated(setup.observation, start, n)
+        return _rescaled(scenes, 1 + p.scale_error), truth
+
+    sets = {
+        "random points": lambda s, n: (_random_points(rng, n, p.n_points, fov), None),
+        "mirrored sky": lambda s, n: (_mirrored(simulated(setup.observation, s, n)[0]), None),
+        f"scale {1 + p.scale_error:g}": rescaled,
+        f"false stars {p.false_star_rate:g}": lambda s, n: simulated(noisy, s, n),
+        "thesis scenes": lambda s, n: simulated(setup.observation, s, n),
+    }
+    rows, q, curves = [], {}, {}
+    worst = 0.0
+    for name, make in sets.items():
+        wrong_p, n_total = [], 0
+        for start in range(0, p.n_scenes, p.chunk):
+            n = min(p.chunk, p.n_scenes - start)
+            scenes, truth = make(start, n)
+            prob, gross, _, _ = _chunk_outcomes(setup, base, scenes, truth)
+            wrong_p.append(prob[gross])
+            n_total += n
+        wp = np.concatenate(wrong_p)
+        counts = np.array([np.sum(wp <= a) for a in DECADES])
+        curves[name] = (counts, n_total)
+        for a, c in zip(DECADES, counts):
+            hi = stats.beta.ppf(0.975, c + 1, n_total - c) if c < n_total else 1.0
+            lo = stats.beta.ppf(0.025, c, n_total - c + 1) if c > 0 else 0.0
+            rows.append(dict(set=name, alpha=a, wrong_with_p_le_alpha=int(c), scenes=n_total,
+                             rate=c / n_total, rate_lo95=lo, rate_hi95=hi))
+            if c >= p.min_events:
+                worst = max(worst, c / n_total / a)
+        q[f"wrong answers with P <= {p.threshold:g}, {name}"] = float(
+            np.sum(wp <= p.threshold))
+    q["largest optimism factor (decades with enough events)"] = worst
+    q["hostile scenes"] = float(sum(n for _, n in curves.values()))
+    for label, obs in (("Table 5.9", setup.observation), ("with false stars", noisy)):
+        for accept in (None, p.threshold):
+            cfg = dataclasses.replace(base, max_false_match=accept)
+            tot = np.zeros(4)
+            for start in range(0, p.n_scenes, p.chunk):
+                n = min(p.chunk, p.n_scenes - start)
+                scenes, truth = simulated(obs, start, n)
+                _, gross, strict, ok = _chunk_outcomes(setup, cfg, scenes, truth)
+                tot += [n, np.sum(ok & ~gross), np.sum(strict), np.sum(gross)]
+            tag = f"{label}, {'no acceptance' if accept is None else f'P < {accept:g}'}"
+            q[f"success rate, {tag}"] = tot[1] / tot[0]
+            q[f"strict misidentification rate, {tag}"] = tot[2] / tot[0]
+            q[f"gross misidentifications, {tag}"] = float(tot[3])
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    a = np.array(DECADES)
+    ax.plot(a, a, "k--", lw=1, label="promise: rate = α")
+    for name, (counts, n_total) in curves.items():
+        rate = counts / n_total
+        shown = counts > 0
+        ax.plot(a[shown], rate[shown], "o-", ms=4, label=name)
+        if np.any(~shown):  # no event: the 95 % upper limit, drawn as an arrow marker
+            ax.plot(a[~shown], np.full(np.sum(~shown), 3.0 / n_total), "v", ms=5, alpha=0.5)
+    ax.set(xscale="log", yscale="log", xlabel="predicted false-match probability α",
+           ylabel="wrong answers with P ≤ α, per scene",
+           title=f"{p.n_scenes} scenes per set; ▽ = no event (95 % upper limit 3/N)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return RunResult(q, {"reliability": rows}, {"reliability": fig})
+
+
+__all__ = ["FalseMatchCalibration", "run_false_match_calibration"]
