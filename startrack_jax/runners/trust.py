@@ -8,7 +8,9 @@ scale error), the runner counts the wrong answers with P ≤ α for every decade
 the observed rate (per scene, with its Clopper–Pearson 95 % interval) with α. "Optimism" is
 the observed rate over α in a decade with at least ``min_events`` wrong answers; the model
 must not be optimistic by more than 2× (issue 11). Then the Table 5.9 configuration with and
-without acceptance at ``threshold``: success, strict (a wrong star) and gross rates.
+without acceptance at ``threshold``: success, strict (a wrong star) and gross rates. The
+identifier runs with the Table 5.9 switches plus the mirror test (``mirror_test``: a mirrored
+sky is reported as ``MIRROR_IMAGE``, so it is no answer).
 """
 
 from __future__ import annotations
@@ -92,7 +94,7 @@ def _chunk_outcomes(setup, cfg, scenes, truth):
 
 
 def run_false_match_calibration(p: FalseMatchCalibration, seed: int) -> RunResult:
-    base = PyramidConfig.v03()
+    base = dataclasses.replace(PyramidConfig.v03(), mirror_test=True)
     setup = thesis_setup("magnitude", base)
     fov = setup.observation.fov_deg
     rng = np.random.default_rng(seed)

@@ -441,6 +441,13 @@ def _identify_scene(db: DeviceDatabase, config: PyramidConfig, chunk: int, v, m,
         found = jnp.sum(jnp.where(done3, three, conf_ids) >= 0) - n_pyr
         p_kernel = jnp.minimum(1.0, (t + 1) * binomial_tail(found, n - n_pyr, p_chance))
         p_kernel = jnp.where(found > 0, p_kernel, 1.0)
+        if config.mirror_test:  # reference proper_match: the whole match's handedness
+            cand = jnp.where(done3, three, conf_ids)
+            b_r = jnp.einsum("n,ni,nj->ij", (cand >= 0).astype(sc.v.dtype), sc.v,
+                             db.vectors[jnp.maximum(cand, 0)])
+            proper = jnp.linalg.det(b_r) > COLLINEAR
+            saw_rej = saw_rej | ((done3 | done4) & ~proper)
+            done3, done4 = done3 & proper, done4 & proper
         if config.max_false_match is not None:
             accept = p_kernel < config.max_false_match
             saw_rej = saw_rej | ((done3 | done4) & ~accept)

@@ -46,7 +46,11 @@ Algorithm (n = number of valid observed stars; i, j, k, r index the observed lis
    kernel's false-match probability P (``acceptance``: k stars identified beyond the pyramid's
    3 or 4, of the n − 3 or n − 4 others, T = kernels tried so far, this one included) must be
    below ``max_false_match``; otherwise the kernel is rejected and the next is tried. Every
-   identified scene reports its P (1 where not identified).
+   identified scene reports its P (1 where not identified). With ``mirror_test`` a kernel is
+   also rejected when its identified stars fit the sky only with a reflection,
+   det(Σ bᵢ rᵢᵀ) ≤ ``COLLINEAR`` (``proper_match``): separations — all that confirmation and
+   the remaining stars test — are blind to handedness, and a near-collinear triad can pass
+   Eq. 5.1 by noise, so the handedness of the whole match is checked, not only the triad's.
 9. The attitude is the Wahba/SVD solution (``estimate_attitude``) of all identified stars,
    equal weights; rows are tracker axes in the catalogue frame (as ``observe.Truth``).
 
@@ -340,6 +344,13 @@ def valid_entries(vectors, magnitudes, mask, config: PyramidConfig) -> np.ndarra
     return ok
 
 
+def proper_match(v: np.ndarray, catalog_vectors: np.ndarray, local: np.ndarray) -> bool:
+    """Whether the identified stars fit the sky with a rotation, not a reflection:
+    det(Σ b rᵀ) > ``COLLINEAR`` over the identified entries (step 8)."""
+    got = local >= 0
+    return bool(np.linalg.det(v[got].T @ catalog_vectors[local[got]]) > COLLINEAR)
+
+
 def pyramid_false_match(local: np.ndarray, n: int, confirmed: bool, n_catalogue: int,
                         tolerance_arcsec: float, n_tried: int) -> float:
     """Step 8's P for a confirmed kernel's identities ``local`` (scipy's binomial: the
@@ -439,6 +450,9 @@ def _identify_once(database: PairDatabase, vectors, magnitudes, colours, mask,
             for r, s in found.items():
                 local[r] = s
             _withdraw_conflicts(local, (i, j, k, r_conf))
+        if config.mirror_test and not proper_match(v, database.vectors, local):
+            saw_rejected = True
+            continue  # step 8: the match as a whole is mirrored
         prob = pyramid_false_match(local, n, r_conf >= 0, database.n_stars,
                                    config.tolerance_arcsec, t + 1)
         if config.max_false_match is not None and not prob < config.max_false_match:
