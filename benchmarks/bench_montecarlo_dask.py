@@ -20,13 +20,14 @@ sys.path.insert(0, str(ROOT))
 def main() -> None:
     from startrack_jax import montecarlo as mc
     from startrack_jax.montecarlo_dask import client_for
+    from startrack_jax.presets import thesis_setup
     from startrack_jax.starid import PyramidConfig
 
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--scenes", type=int, default=40_000)
     ap.add_argument("--chunk", type=int, default=2000)
     args = ap.parse_args()
-    setup = mc.thesis_setup("magnitude", PyramidConfig.v03())
+    setup = thesis_setup("magnitude", PyramidConfig.v03())
     mc.run_monte_carlo(setup, args.chunk, seed=1, chunk=args.chunk, progress=False)  # compile
     t0 = time.perf_counter()
     one = mc.run_monte_carlo(setup, args.scenes, seed=5, chunk=args.chunk, progress=False)

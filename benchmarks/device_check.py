@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from startrack_jax import observe as ob  # noqa: E402
-from startrack_jax.montecarlo import thesis_setup  # noqa: E402
+from startrack_jax.presets import thesis_setup  # noqa: E402
 from startrack_jax.starid import PyramidConfig, identify  # noqa: E402
 from startrack_jax.starid import pyramid as pyr  # noqa: E402
 

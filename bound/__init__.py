@@ -1,8 +1,15 @@
-"""Cramér-Rao lower bounds on star-tracker attitude error (Fialho 2017, ch. 7, app. E)."""
+"""Cramér-Rao lower bounds on star-tracker attitude error (Fialho 2017, ch. 7, app. E).
 
-import jax
+float64: importing this package (or ``photometry``, which it imports) turns on JAX's
+``jax_enable_x64`` for the whole process; the public functions raise a ``RuntimeError`` if it
+was turned off afterwards (``photometry.precision``). Units: SI and radians throughout (θ in
+rad, F in rad⁻²); astropy Quantities and SkyCoords are accepted at the public functions and
+converted (``photometry.units``).
+"""
 
-jax.config.update("jax_enable_x64", True)
+from photometry.precision import enable_x64
+
+enable_x64()
 
 from .attitude import attitude_fisher as attitude_fisher  # noqa: E402
 from .attitude import g_constant as g_constant  # noqa: E402

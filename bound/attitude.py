@@ -14,23 +14,27 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
+from photometry.units import NumberLike, SkyCoordLike, value_in
+from photometry.units import unit_vectors as as_unit_vectors
+
 from .fisher import FISHER_CONSTANT
 
 
 def attitude_fisher(
-    unit_vectors: Float[ArrayLike, "n 3"], fisher: Float[ArrayLike, " n"],
+    unit_vectors: Float[ArrayLike, "n 3"] | SkyCoordLike,
+    fisher: Float[ArrayLike, " n"],
     mask: ArrayLike | None = None,
 ) -> Float[Array, "3 3"]:
     """F = Σ F_i (I₃ − r_i r_iᵀ) [rad⁻²] (Eq. 7.21).
 
     Args:
-        unit_vectors: true star directions r_i, shape ``(n, 3)``.
-        fisher: per-star centroid information F_i [rad⁻²], shape ``(n,)``; NaN entries must be
-            masked out (they would poison the sum).
+        unit_vectors: true star directions r_i, unit vectors of shape ``(n, 3)`` or a ``SkyCoord``.
+        fisher: per-star centroid information F_i [rad⁻²] (or a Quantity in angle⁻²), shape
+            ``(n,)``; NaN entries must be masked out (they would poison the sum).
         mask: optional boolean ``(n,)``; False rows are ignored.
     """
-    r = jnp.asarray(unit_vectors)
-    f = jnp.asarray(fisher)
+    r = jnp.asarray(as_unit_vectors(unit_vectors))
+    f = jnp.asarray(value_in(fisher, "rad-2", "fisher"))
     if mask is not None:
         f = jnp.where(mask, f, 0.0)
     outer = jnp.einsum("n,ni,nj->ij", f, r, r)
@@ -50,15 +54,21 @@ def theta_rms(fisher_matrix: Float[ArrayLike, "... 3 3"]) -> Float[Array, "..."]
 
 
 def g_constant(
-    unit_vectors: Float[ArrayLike, "n 3"], temperature: Float[ArrayLike, " n"],
-    dilution: Float[ArrayLike, " n"], mask: ArrayLike | None = None,
+    unit_vectors: Float[ArrayLike, "n 3"] | SkyCoordLike,
+    temperature: NumberLike,
+    dilution: NumberLike,
+    mask: ArrayLike | None = None,
 ) -> Float[Array, ""]:
-    """G [rad m² s^½] of Eq. 7.24 for black-body stars (T_i, C_i) at directions r_i."""
-    weights = dilution * jnp.asarray(temperature) ** 5
+    """G [rad m² s^½] of Eq. 7.24 for black-body stars (T_i [K] or a temperature Quantity,
+    C_i), shape ``(n,)``, at directions r_i (unit vectors ``(n, 3)`` or a ``SkyCoord``)."""
+    temperature = value_in(temperature, "K", "temperature")
+    weights = jnp.asarray(dilution) * jnp.asarray(temperature) ** 5
     matrix = attitude_fisher(unit_vectors, weights, mask)
     return jnp.sqrt(trace_of_covariance(matrix) / FISHER_CONSTANT)
 
 
-def theta_from_g(g: ArrayLike, diameter: ArrayLike, exposure: ArrayLike) -> Array:
-    """θ_rms,min = G D⁻² t^−½ [rad] (Eq. 7.23)."""
+def theta_from_g(g: ArrayLike, diameter: NumberLike, exposure: NumberLike) -> Array:
+    """θ_rms,min = G D⁻² t^−½ [rad] (Eq. 7.23); G [rad m² s^½], D [m], t [s] (or length and
+    time Quantities)."""
+    diameter, exposure = value_in(diameter, "m", "diameter"), value_in(exposure, "s", "exposure")
     return jnp.asarray(g) / jnp.asarray(diameter) ** 2 / jnp.sqrt(exposure)

@@ -19,7 +19,10 @@ import jax.numpy as jnp
 import numpy as np
 
 import photometry as ph
+from photometry.bands import registry_generation
+from photometry.precision import require_x64
 from photometry.synthetic import as_system
+from photometry.units import value_in
 from startrack_jax.catalog import StarTable
 from startrack_jax.errors import UsageError
 
@@ -86,12 +89,14 @@ def _temperatures(rel: ph.ColourTemperatureRelation, ci: np.ndarray) -> np.ndarr
 
 
 def _relation(model: StarModel) -> ph.ColourTemperatureRelation:
-    return _cached_relation(model.colour, model.t_min, model.t_max)
+    return _cached_relation(model.colour, model.t_min, model.t_max, registry_generation())
 
 
 @cache
-def _cached_relation(colour: tuple[str, str], t_min: float, t_max: float
-                     ) -> ph.ColourTemperatureRelation:
+def _cached_relation(
+    colour: tuple[str, str], t_min: float, t_max: float, generation: int
+) -> ph.ColourTemperatureRelation:
+    """``generation`` (``photometry.bands.registry_generation``): a re-registered band rebuilds."""
     return ph.colour_temperature_relation(*colour, t_min, t_max)
 
 
@@ -134,8 +139,13 @@ class FisherAccumulator:
         self.matrices = np.zeros((n, 3, 3))
         self.matrices_cut = np.zeros((n, 3, 3))
 
-    def add_stars(self, unit_vectors: np.ndarray, magnitude: np.ndarray,
-                  temperature: np.ndarray, dilution: np.ndarray) -> FisherAccumulator:
+    def add_stars(
+        self,
+        unit_vectors: np.ndarray,
+        magnitude: np.ndarray,
+        temperature: np.ndarray,
+        dilution: np.ndarray,
+    ) -> FisherAccumulator:
         """Add stars (rows with NaN T or C are counted as unusable). Returns self."""
         ok = np.isfinite(temperature) & np.isfinite(dilution) & np.isfinite(magnitude)
         self.unusable += int(np.sum(~ok))
@@ -154,8 +164,10 @@ class FisherAccumulator:
         bright = iota >= 1.0
         self.log_iota_offset += float(np.sum(np.log10(iota) + 0.4 * magnitude[inside]))
         n = len(self.counts)
-        for counts, mats, sel in ((self.counts, self.matrices, slice(None)),
-                                  (self.counts_cut, self.matrices_cut, bright)):
+        for counts, mats, sel in (
+            (self.counts, self.matrices, slice(None)),
+            (self.counts_cut, self.matrices_cut, bright),
+        ):
             counts += np.bincount(b[sel], minlength=n)
             mats += _binned_blocks(b[sel], w[sel], r[sel], n)
         return self
@@ -163,8 +175,9 @@ class FisherAccumulator:
     def add_table(self, table: StarTable, model: StarModel = StarModel()) -> FisherAccumulator:
         """Add every star of a catalogue (chunk) under ``model``. Returns self."""
         t, c, _ = star_parameters(table, model)
-        return self.add_stars(table.unit_vectors(), np.asarray(table.magnitude(model.magnitude)),
-                              t, c)
+        return self.add_stars(
+            table.unit_vectors(), np.asarray(table.magnitude(model.magnitude)), t, c
+        )
 
     def merge(self, other: FisherAccumulator) -> FisherAccumulator:
         """Sum of two accumulators with the same bins and cut (associative, commutative)."""
@@ -183,12 +196,18 @@ class FisherAccumulator:
         ``photon_cut`` tracker: ι ∝ 10^(−0.4 m) at fixed T, so m₁ = mean(log10 ι + 0.4 m)/0.4."""
         return self.log_iota_offset / max(int(self.counts.sum()), 1) / 0.4
 
-    def curve(self, diameter: float = 1.0, exposure: float = 1.0, photon_cut: bool = False,
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(limiting magnitude, N brightest stars, 1/tr P [rad⁻²]) at every non-empty bin edge.
+    def curve(
+        self,
+        diameter: float | np.ndarray = 1.0,
+        exposure: float | np.ndarray = 1.0,
+        photon_cut: bool = False,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(limiting magnitude, N brightest stars, 1/tr P [rad⁻²]) at every non-empty bin edge,
+        for a tracker of diameter D [m] and exposure t [s] (or length/time Quantities).
 
         ``photon_cut``: keep only stars with ι ≥ 1 (the thesis' lower curve, §7.3.3).
         """
+        diameter, exposure = _tracker(diameter, exposure)
         counts = self.counts_cut if photon_cut else self.counts
         mats = self.matrices_cut if photon_cut else self.matrices
         n = np.cumsum(counts)
@@ -197,16 +216,30 @@ class FisherAccumulator:
         info = 1.0 / np.asarray(trace_of_covariance(jnp.asarray(cum[keep])))
         return self.edges[1:][keep], n[keep], info
 
-    def theta_rms(self, diameter: float = 1.0, exposure: float = 1.0,
-                  photon_cut: bool = False) -> float:
-        """θ_rms,min [rad] of all accumulated stars (Eq. 7.22–7.23)."""
+    def theta_rms(
+        self,
+        diameter: float | np.ndarray = 1.0,
+        exposure: float | np.ndarray = 1.0,
+        photon_cut: bool = False,
+    ) -> float:
+        """θ_rms,min [rad] of all accumulated stars (Eq. 7.22–7.23); D [m], t [s] (or length
+        and time Quantities)."""
+        diameter, exposure = _tracker(diameter, exposure)
         mats = (self.matrices_cut if photon_cut else self.matrices).sum(axis=0)
         f = mats * FISHER_CONSTANT * diameter**4 * exposure
         return float(np.sqrt(trace_of_covariance(jnp.asarray(f))))
 
 
-def accumulate(chunks: Iterable[StarTable], model: StarModel = StarModel(),
-               accumulator: FisherAccumulator | None = None) -> FisherAccumulator:
+def _tracker(diameter: object, exposure: object) -> tuple:
+    """(D [m], t [s]) with length and time Quantities converted."""
+    return value_in(diameter, "m", "diameter"), value_in(exposure, "s", "exposure")
+
+
+def accumulate(
+    chunks: Iterable[StarTable],
+    model: StarModel = StarModel(),
+    accumulator: FisherAccumulator | None = None,
+) -> FisherAccumulator:
     """Stream catalogue chunks (e.g. ``iter_2mass``) into one accumulator, one chunk in memory."""
     acc = FisherAccumulator() if accumulator is None else accumulator
     for chunk in chunks:
@@ -215,19 +248,25 @@ def accumulate(chunks: Iterable[StarTable], model: StarModel = StarModel(),
 
 
 def catalog_bound(
-    table: StarTable, magnitude: str = "V", colour: tuple[str, str] | None = ("B", "V"),
-    diameter: float = 1.0, exposure: float = 1.0, n_brightest: int | None = None,
-    t_min: float = 2000.0, t_max: float = 30000.0,
+    table: StarTable,
+    magnitude: str = "V",
+    colour: tuple[str, str] | None = ("B", "V"),
+    diameter: float | np.ndarray = 1.0,
+    exposure: float | np.ndarray = 1.0,
+    n_brightest: int | np.integer | None = None,
+    t_min: float | np.ndarray = 2000.0,
+    t_max: float | np.ndarray = 30000.0,
 ) -> float:
     """θ_rms,min [rad] of the ideal spherical tracker over a star table (Eq. 7.19–7.22).
 
     Args:
         table: stars (``startrack_jax.catalog``).
         magnitude, colour: photometry giving C and T (``colour=None``: T = 5772 K for all).
-        diameter, exposure: D [m], t [s].
+        diameter, exposure: D [m], t [s] (or length and time Quantities).
         n_brightest: use only the N brightest usable stars in ``magnitude`` (an integer ≥ 1, or
             None for all).
-        t_min, t_max: colour-temperature clamps [K], 0 < t_min < t_max.
+        t_min, t_max: colour-temperature clamps [K] (or temperature Quantities),
+            0 < t_min < t_max.
 
     Raises:
         UsageError (a ``ValueError``): a non-positive or non-finite D, t or clamp, an
@@ -235,8 +274,13 @@ def catalog_bound(
             usable stars (one star leaves the roll about it undetermined: θ would be infinite).
         KeyError: the table lacks the band or colour.
     """
-    diameter, exposure = positive_finite(diameter, "diameter"), positive_finite(exposure,
-                                                                               "exposure")
+    require_x64("catalog_bound")
+    diameter, exposure = _tracker(diameter, exposure)
+    diameter, exposure = (
+        positive_finite(diameter, "diameter"),
+        positive_finite(exposure, "exposure"),
+    )
+    t_min, t_max = value_in(t_min, "K", "t_min"), value_in(t_max, "K", "t_max")
     t_min, t_max = positive_finite(t_min, "t_min"), positive_finite(t_max, "t_max")
     if t_min >= t_max:
         raise UsageError(f"t_min ({t_min:g} K) must be below t_max ({t_max:g} K)")
@@ -248,8 +292,10 @@ def catalog_bound(
     usable &= np.isfinite(table.ra) & np.isfinite(table.dec)
     n_usable = int(usable.sum())
     if n_usable < 2:
-        raise UsageError(f"{table.catalog}: {n_usable} of {len(table)} stars usable (finite "
-                         f"{magnitude} and {colour or 'fixed T'}); the bound needs at least 2")
+        raise UsageError(
+            f"{table.catalog}: {n_usable} of {len(table)} stars usable (finite "
+            f"{magnitude} and {colour or 'fixed T'}); the bound needs at least 2"
+        )
     mag = np.asarray(table.magnitude(magnitude))
     order = np.argsort(np.where(usable, mag, np.inf), kind="stable")[:n_usable]
     if n_brightest is not None:

@@ -32,16 +32,21 @@ from startrack_jax.catalog import StarTable
 from .catalogs import FisherAccumulator, StarModel, accumulate
 
 
-def _new_accumulator(edges: np.ndarray | None,
-                     photon_cut: tuple[float, float]) -> FisherAccumulator:
+def _new_accumulator(
+    edges: np.ndarray | None, photon_cut: tuple[float, float]
+) -> FisherAccumulator:
     if edges is None:
         return FisherAccumulator(photon_cut=photon_cut)
     return FisherAccumulator(np.asarray(edges, dtype=float), photon_cut)
 
 
-def _partition_accumulator(partition: Any, load: Callable[[Any], Iterable[StarTable]],
-                           model: StarModel, edges: np.ndarray | None,
-                           photon_cut: tuple[float, float]) -> FisherAccumulator:
+def _partition_accumulator(
+    partition: Any,
+    load: Callable[[Any], Iterable[StarTable]],
+    model: StarModel,
+    edges: np.ndarray | None,
+    photon_cut: tuple[float, float],
+) -> FisherAccumulator:
     """Stream one partition into a fresh accumulator (runs on a worker)."""
     return accumulate(load(partition), model, _new_accumulator(edges, photon_cut))
 
@@ -51,9 +56,12 @@ def _merge(a: FisherAccumulator, b: FisherAccumulator) -> FisherAccumulator:
 
 
 def accumulate_distributed(
-    partitions: Sequence[Any], load: Callable[[Any], Iterable[StarTable]],
-    model: StarModel = StarModel(), edges: np.ndarray | None = None,
-    photon_cut: tuple[float, float] = (0.1, 0.01), scheduler: Any = None,
+    partitions: Sequence[Any],
+    load: Callable[[Any], Iterable[StarTable]],
+    model: StarModel = StarModel(),
+    edges: np.ndarray | None = None,
+    photon_cut: tuple[float, float] = (0.1, 0.01),
+    scheduler: Any = None,
 ) -> FisherAccumulator:
     """``bound.accumulate`` over a partitioned catalogue, one Dask task per partition.
 
@@ -77,7 +85,8 @@ def accumulate_distributed(
     if not partitions:
         return _new_accumulator(edges, photon_cut)
     bag = db.from_sequence(partitions, npartitions=len(partitions))
-    accs = bag.map(_partition_accumulator, load=load, model=model, edges=edges,
-                   photon_cut=photon_cut)
+    accs = bag.map(
+        _partition_accumulator, load=load, model=model, edges=edges, photon_cut=photon_cut
+    )
     total = accs.fold(_merge, _merge)
     return total.compute(scheduler=scheduler)

@@ -38,7 +38,15 @@ def load_trackers() -> list[Tracker]:
     lines = [line for line in text.splitlines() if not line.startswith("#")]
     num = lambda s: float(s) if s.strip() else float("nan")  # noqa: E731
     return [
-        Tracker(r["product"], r["manufacturer"], num(r["D_m"]), num(r["exposure_s"]),
-                num(r["sigma_xy_arcsec"]), num(r["sigma_z_arcsec"]), r["source"], r["notes"])
+        Tracker(
+            r["product"],
+            r["manufacturer"],
+            num(r["D_m"]),
+            num(r["exposure_s"]),
+            num(r["sigma_xy_arcsec"]),
+            num(r["sigma_z_arcsec"]),
+            r["source"],
+            r["notes"],
+        )
         for r in csv.DictReader(lines)
     ]

@@ -14,10 +14,12 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import ArrayLike, Float
 
 import photometry as ph
 from photometry.synthetic import as_system
+from photometry.units import SkyCoordLike, plain_value, value_in
+from photometry.units import unit_vectors as as_unit_vectors
 
 from .attitude import attitude_fisher, theta_rms
 from .catalogs import StarModel, _relation
@@ -25,18 +27,37 @@ from .fisher import centroid_fisher
 
 
 def theta_with_uncertainty(
-    unit_vectors: Float[Array, "n 3"], magnitude: Float[Array, " n"], colour: Float[Array, " n"],
-    sigma_magnitude: Float[Array, " n"], sigma_colour: Float[Array, " n"],
-    model: StarModel = StarModel(), diameter: float = 1.0, exposure: float = 1.0,
+    unit_vectors: Float[ArrayLike, "n 3"] | SkyCoordLike,
+    magnitude: Float[ArrayLike, " n"],
+    colour: Float[ArrayLike, " n"],
+    sigma_magnitude: Float[ArrayLike, " n"],
+    sigma_colour: Float[ArrayLike, " n"],
+    model: StarModel = StarModel(),
+    diameter: float | ArrayLike = 1.0,
+    exposure: float | ArrayLike = 1.0,
 ) -> tuple[float, float, np.ndarray, np.ndarray]:
     """θ_rms,min [rad], its 1-σ uncertainty [rad], and ∂θ/∂m, ∂θ/∂CI [rad/mag] per star.
 
-    All inputs must be finite (select usable stars first); ``model.colour`` must not be None.
+    Stars: unit vectors ``(n, 3)`` or a ``SkyCoord``; magnitudes, colours and their errors
+    [mag], shape ``(n,)`` (``u.mag`` Quantities accepted); D [m], t [s] (or Quantities). All
+    inputs must be finite (select usable stars first); ``model.colour`` must not be None.
     """
+    unit_vectors = as_unit_vectors(unit_vectors)
+    diameter, exposure = value_in(diameter, "m", "diameter"), value_in(exposure, "s", "exposure")
+    magnitude, colour, sigma_magnitude, sigma_colour = (
+        plain_value(a, n)
+        for a, n in (
+            (magnitude, "magnitude"),
+            (colour, "colour"),
+            (sigma_magnitude, "sigma_magnitude"),
+            (sigma_colour, "sigma_colour"),
+        )
+    )
     if model.colour is None:
         raise ValueError("uncertainty propagation needs a colour index (model.colour)")
-    arrays = [np.asarray(a, dtype=float) for a in (magnitude, colour, sigma_magnitude,
-                                                   sigma_colour)]
+    arrays = [
+        np.asarray(a, dtype=float) for a in (magnitude, colour, sigma_magnitude, sigma_colour)
+    ]
     if not all(np.all(np.isfinite(a)) for a in arrays):
         raise ValueError("magnitudes, colours and their errors must all be finite")
     rel = _relation(model)

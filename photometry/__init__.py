@@ -1,16 +1,29 @@
 """Vectorised, differentiable black-body synthetic photometry.
 
 Fialho (2017), ch. 3.6.6, 7.2 and app. C.
+
+float64: importing this package turns on JAX's ``jax_enable_x64`` for the whole process (it
+changes JAX's default dtypes for the rest of the session too); public functions raise a
+``RuntimeError`` if it was turned off afterwards (``photometry.precision``).
+
+Units: plain numbers are SI ([m], [K], [s], [rad]) as each docstring says; astropy Quantities are
+converted and a wrong physical type is refused (``photometry.units``). Bands are names
+(packaged, or added with ``register_band``) or ``Passband`` objects, also from speclite, synphot
+and colour-science (``Passband.from_speclite`` / ``from_synphot`` /
+``from_spectral_distribution``).
 """
 
 import importlib.metadata
 
-import jax
+from .precision import enable_x64
 
-jax.config.update("jax_enable_x64", True)
+enable_x64()
 
 from .bands import band_names as band_names  # noqa: E402
 from .bands import passband as passband  # noqa: E402
+from .bands import register_band as register_band  # noqa: E402
+from .bands import register_bands as register_bands  # noqa: E402
+from .bands import unregister_band as unregister_band  # noqa: E402
 from .bands import vega_magnitude as vega_magnitude  # noqa: E402
 from .colour import ColourRanking as ColourRanking  # noqa: E402
 from .colour import ColourTemperatureRelation as ColourTemperatureRelation  # noqa: E402

@@ -16,7 +16,7 @@ inversion (§7.2.5: B−V ∈ [−0.2357, 2.7028] for 30000–2000 K with the th
 from __future__ import annotations
 
 import itertools
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import equinox as eqx
@@ -26,9 +26,13 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike, Float
 
+from .passbands import Passband
 from .synthetic import BandsLike, PhotometricSystem, as_system, system_magnitudes
+from .units import NumberLike, plain_value, value_in
 
 T_REF = 1e4  # K, scale of the solver variable y = T_REF / T
+
+BandLike = str | Passband  # a registered band's name or a Passband
 
 
 class ColourTemperatureRelation(eqx.Module):
@@ -46,16 +50,23 @@ class ColourTemperatureRelation(eqx.Module):
     table_y: Float[Array, " k"]
     table_ci: Float[Array, " k"]
 
+    def colour(self, temperature: NumberLike) -> Float[Array, "..."]:
+        """CI(T) [mag] at ``temperature`` [K] or a temperature Quantity, same shape."""
+        return self._colour(value_in(temperature, "K", "temperature"))
+
+    def temperature(self, ci: NumberLike, clamp: bool = True) -> Float[Array, "..."]:
+        """T(CI) [K] for colour ``ci`` [mag] (plain, or a ``u.mag`` Quantity), same shape.
+        ``clamp=True`` clamps CI into the table's range (§7.2.5); ``clamp=False`` returns NaN
+        outside it. NaN colours give NaN."""
+        return self._temperature(plain_value(ci, "ci"), clamp)
+
     @eqx.filter_jit
-    def colour(self, temperature: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
-        """CI(T) [mag] at ``temperature`` [K]."""
+    def _colour(self, temperature: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
         m = system_magnitudes(self.system, temperature)
         return m[..., 0] - m[..., 1]
 
     @eqx.filter_jit
-    def temperature(self, ci: Float[ArrayLike, "..."], clamp: bool = True) -> Float[Array, "..."]:
-        """T(CI) [K]. ``clamp=True`` clamps CI into the table's range (§7.2.5); ``clamp=False``
-        returns NaN outside it. NaN colours give NaN."""
+    def _temperature(self, ci: Float[ArrayLike, "..."], clamp: bool) -> Float[Array, "..."]:
         ci = jnp.asarray(ci, dtype=self.table_ci.dtype)
         lo, hi = jnp.min(self.table_ci), jnp.max(self.table_ci)
         inside = (ci >= lo) & (ci <= hi)
@@ -75,7 +86,7 @@ class ColourTemperatureRelation(eqx.Module):
         y_lo, y_hi = 0.5 * self.table_y[0], 2.0 * self.table_y[-1]
 
         def residual(y, args):
-            return self.colour(T_REF / jnp.clip(y, y_lo, y_hi)) - args
+            return self._colour(T_REF / jnp.clip(y, y_lo, y_hi)) - args
 
         sol = optx.root_find(
             residual, optx.Newton(rtol=1e-13, atol=1e-13), y0, args=safe, throw=False
@@ -83,54 +94,75 @@ class ColourTemperatureRelation(eqx.Module):
         return jnp.where(missing, jnp.nan, sol.value)
 
 
+def _pair(
+    band1: BandLike, band2: BandLike, system: PhotometricSystem | BandsLike | None
+) -> tuple[PhotometricSystem, int, int]:
+    """(system, i, j): the system holding the colour band1 − band2 and the bands' positions."""
+    if system is None:
+        return as_system((band1, band2)), 0, 1
+    system = as_system(system)
+    name = lambda b: b if isinstance(b, str) else b.name  # noqa: E731
+    return system, system.index(name(band1)), system.index(name(band2))
+
+
 def colour_temperature_relation(
-    band1: str, band2: str, t_min: float = 2000.0, t_max: float = 30000.0,
+    band1: BandLike,
+    band2: BandLike,
+    t_min: float | ArrayLike = 2000.0,
+    t_max: float | ArrayLike = 30000.0,
     system: PhotometricSystem | None = None,
 ) -> ColourTemperatureRelation:
     """Build the CI ↔ T relation for the colour ``band1 − band2`` clamped to [t_min, t_max] K.
 
     Args:
-        band1, band2: band names (e.g. ``"B", "V"``) or, with ``system``, names in it.
-        t_min, t_max: clamp temperatures [K], 0 < t_min < t_max.
+        band1, band2: band names (e.g. ``"B", "V"``; packaged or registered) or Passbands; with
+            ``system``, bands of that system (Passbands are looked up by name).
+        t_min, t_max: clamp temperatures [K] or temperature Quantities, 0 < t_min < t_max.
         system: take the bands (and their zero points) from this system instead of the registry.
 
     Raises:
         ValueError: on bad limits, or if CI(T) is not strictly monotonic on [t_min, t_max].
     """
+    t_min = float(value_in(t_min, "K", "t_min"))
+    t_max = float(value_in(t_max, "K", "t_max"))
     if not (0 < t_min < t_max and np.isfinite(t_max)):
         raise ValueError(f"need 0 < t_min < t_max < inf, got {t_min}, {t_max}")
-    if system is None:
-        system = as_system((band1, band2))
-    else:
-        pick = jnp.array([system.index(band1), system.index(band2)])
+    system, i, j = _pair(band1, band2, system)
+    if (i, j) != (0, 1) or len(system.names) != 2:
+        pick = jnp.array([i, j])
         system = PhotometricSystem(
-            (band1, band2), system.nodes[pick], system.weights[pick],
+            (system.names[i], system.names[j]),
+            system.nodes[pick],
+            system.weights[pick],
             system.log_reference_flux[pick],
         )
+    band1, band2 = system.names
     y = jnp.linspace(T_REF / t_max, T_REF / t_min, 65)
     m = system_magnitudes(system, T_REF / y)
     ci = m[:, 0] - m[:, 1]
     steps = np.diff(np.asarray(ci))
     if not (np.all(steps > 0) or np.all(steps < 0)):
-        raise ValueError(
-            f"{band1}−{band2} is not monotonic in temperature on [{t_min}, {t_max}] K"
-        )
+        raise ValueError(f"{band1}−{band2} is not monotonic in temperature on [{t_min}, {t_max}] K")
     return ColourTemperatureRelation(system, jnp.asarray(t_min), jnp.asarray(t_max), y, ci)
 
 
-def colour_index(
-    temperature: Float[ArrayLike, "..."], band1: str, band2: str
-) -> Float[Array, "..."]:
-    """Black-body colour index m_band1 − m_band2 [mag] at ``temperature`` [K] (Fig. 7.5)."""
+def colour_index(temperature: NumberLike, band1: BandLike, band2: BandLike) -> Float[Array, "..."]:
+    """Black-body colour index m_band1 − m_band2 [mag] at ``temperature`` [K] or a temperature
+    Quantity, same shape (Fig. 7.5). Bands: names (packaged or registered) or Passbands."""
     m = system_magnitudes(as_system((band1, band2)), temperature)
     return m[..., 0] - m[..., 1]
 
 
 def temperature_from_colour(
-    ci: Float[ArrayLike, "..."], band1: str, band2: str,
-    t_min: float = 2000.0, t_max: float = 30000.0, clamp: bool = True,
+    ci: NumberLike,
+    band1: BandLike,
+    band2: BandLike,
+    t_min: float | ArrayLike = 2000.0,
+    t_max: float | ArrayLike = 30000.0,
+    clamp: bool = True,
 ) -> Float[Array, "..."]:
-    """Black-body colour temperature [K] for colour index ``ci`` = m_band1 − m_band2 (§7.2.5).
+    """Black-body colour temperature [K] for colour index ``ci`` = m_band1 − m_band2 [mag]
+    (§7.2.5); bands and limits as ``colour_temperature_relation``.
 
     Colours outside [CI(t_max), CI(t_min)] are clamped (thesis) or, with ``clamp=False``, NaN.
     """
@@ -138,26 +170,31 @@ def temperature_from_colour(
 
 
 def dilution_factor(
-    magnitude: Float[ArrayLike, "..."], band: str, temperature: Float[ArrayLike, "..."]
+    magnitude: NumberLike, band: BandLike, temperature: NumberLike
 ) -> Float[Array, "..."]:
-    """Geometric dilution factor C = 10^(0.4 (m_BB,X(T) − m_X)) (Eq. 7.9).
+    """Geometric dilution factor C = 10^(0.4 (m_BB,X(T) − m_X)) (Eq. 7.9), broadcast shape.
 
     Args:
-        magnitude: the star's catalogue magnitude m_X in ``band``.
-        band: band name.
-        temperature: its black-body colour temperature T [K].
+        magnitude: the star's catalogue magnitude m_X in ``band`` [mag] (or a ``u.mag``
+            Quantity).
+        band: band name or Passband.
+        temperature: its black-body colour temperature T [K] or a temperature Quantity.
     """
     m_bb = system_magnitudes(as_system((band,)), temperature)[..., 0]
-    return 10.0 ** (0.4 * (m_bb - jnp.asarray(magnitude)))
+    return 10.0 ** (0.4 * (m_bb - jnp.asarray(plain_value(magnitude, "magnitude"))))
 
 
 def discrimination_power(
-    temperature: Float[ArrayLike, "..."], band1: str, band2: str,
+    temperature: NumberLike,
+    band1: BandLike,
+    band2: BandLike,
     system: PhotometricSystem | BandsLike | None = None,
 ) -> Float[Array, "..."]:
-    """dCI/d(1/T) [mag K] of the colour ``band1 − band2`` by forward-mode autodiff (Fig. 3.12)."""
-    system = as_system((band1, band2) if system is None else system)
-    i, j = system.index(band1), system.index(band2)
+    """dCI/d(1/T) [mag K] of the colour ``band1 − band2`` by forward-mode autodiff (Fig. 3.12),
+    at ``temperature`` [K] or a temperature Quantity, same shape. Bands: names or Passbands;
+    with ``system``, bands of that system."""
+    system, i, j = _pair(band1, band2, system)
+    temperature = value_in(temperature, "K", "temperature")
     u = 1.0 / jnp.asarray(temperature, dtype=system.nodes.dtype)
 
     def ci(u):
@@ -185,17 +222,21 @@ class ColourRanking:
 
 
 def rank_colour_indices(
-    bands: Sequence[str], temperature: Float[ArrayLike, " k"] | None = None,
+    bands: BandsLike,
+    temperature: NumberLike | None = None,
     sigma: Mapping[tuple[str, str], float] | None = None,
 ) -> list[ColourRanking]:
     """Rank every colour index of ``bands`` by how well it separates black bodies.
 
     Args:
-        bands: band names, e.g. ``("b", "g", "r")`` for the Foveon camera.
-        temperature: grid [K] to average over; default 64 points uniform in 1/T on 3000–30000 K.
-        sigma: optional measurement uncertainty [mag] per colour (keyed by band pair, either
-            order): the merit is then power/σ (a colour twice as sensitive tolerates twice the
-            noise, §3.6.6).
+        bands: band names (packaged or registered) or Passbands, mixed freely, e.g.
+            ``("b", "g", "r")`` for the Foveon camera or ``passbands_from_qe_table(...)``
+            values; a Passband is named by its ``name`` in the result.
+        temperature: grid [K] (or a temperature Quantity) to average over; default 64 points
+            uniform in 1/T on 3000–30000 K.
+        sigma: optional measurement uncertainty [mag] per colour (keyed by band-name pair,
+            either order): the merit is then power/σ (a colour twice as sensitive tolerates
+            twice the noise, §3.6.6).
 
     Returns:
         rankings, best first.
@@ -204,7 +245,7 @@ def rank_colour_indices(
         temperature = 1.0 / jnp.linspace(1 / 30000.0, 1 / 3000.0, 64)
     system = as_system(tuple(bands))
     out = []
-    for b1, b2 in itertools.combinations(bands, 2):
+    for b1, b2 in itertools.combinations(system.names, 2):
         power = np.asarray(discrimination_power(temperature, b1, b2, system))
         if np.mean(power) < 0:
             b1, b2, power = b2, b1, -power

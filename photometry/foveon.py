@@ -20,6 +20,7 @@ are adjustable and differentiable: fit them to measured curves or optimise them 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import cache
 from importlib import resources
 from pathlib import Path
@@ -30,6 +31,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .constants import NANOMETRE
 from .passbands import Passband, passband_from_table, read_curve_file
+from .units import NumberLike, plain_value, value_in
 
 FOVEON_BANDS = ("b", "g", "r")
 DEFAULT_BOUNDARIES_UM = (0.0, 0.4, 1.3, 5.0)  # top of b, b|g, g|r, bottom of r [µm]
@@ -45,15 +47,20 @@ def silicon_absorption() -> tuple[np.ndarray, np.ndarray]:
 
 
 def layer_quantum_efficiency(
-    wavelength: Float[ArrayLike, " n"],
-    boundaries_um: Float[ArrayLike, " 4"] = DEFAULT_BOUNDARIES_UM,
-    efficiency: float = 1.0,
+    wavelength: Float[ArrayLike, " n"] | Sequence[float],
+    boundaries_um: Float[ArrayLike, " 4"] | Sequence[float] = DEFAULT_BOUNDARIES_UM,
+    efficiency: float | ArrayLike = 1.0,
 ) -> Float[Array, "n 3"]:
-    """QE of the b, g, r layers at ``wavelength`` [m] for layer ``boundaries_um`` [µm].
+    """QE of the b, g, r layers, shape ``(n, 3)``, at ``wavelength`` [m] (shape ``(n,)``) for
+    layer ``boundaries_um`` [µm] (shape ``(4,)``: top of b, b|g, g|r, bottom of r); both also
+    as length Quantities. ``efficiency``: collection efficiency η, dimensionless.
 
     α(λ) is interpolated log-linearly in the Green (2008) table (it spans 5 decades).
     Differentiable in ``boundaries_um`` and ``efficiency``.
     """
+    wavelength = value_in(wavelength, "m", "wavelength")
+    boundaries_um = value_in(boundaries_um, "um", "boundaries_um")
+    efficiency = plain_value(efficiency, "efficiency")
     wl_tab, alpha_tab = silicon_absorption()
     log_alpha = jnp.interp(jnp.asarray(wavelength), wl_tab, np.log(alpha_tab))
     alpha = jnp.exp(log_alpha)[:, None]
@@ -63,14 +70,16 @@ def layer_quantum_efficiency(
 
 
 def foveon_passbands(
-    boundaries_um: Float[ArrayLike, " 4"] = DEFAULT_BOUNDARIES_UM,
-    step_nm: float = 10.0,
+    boundaries_um: Float[ArrayLike, " 4"] | Sequence[float] = DEFAULT_BOUNDARIES_UM,
+    step_nm: float | ArrayLike = 10.0,
 ) -> dict[str, Passband]:
     """The Foveon b, g, r energy responses for layer ``boundaries_um`` [µm] (Fig. 3.10).
 
-    Knots every ``step_nm`` on the optics range 400–1000 nm; the response is 0 outside.
-    Traceable: ``jax.grad`` of any photometric quantity with respect to the boundaries works.
+    Knots every ``step_nm`` [nm] on the optics range 400–1000 nm; the response is 0 outside.
+    Both arguments also as length Quantities. Traceable: ``jax.grad`` of any photometric
+    quantity with respect to the boundaries works.
     """
+    step_nm = float(value_in(step_nm, "nm", "step_nm"))
     lo, hi = OPTICS_RANGE_NM
     wl = np.arange(lo, hi + 0.5 * step_nm, step_nm) * NANOMETRE
     qe = layer_quantum_efficiency(wl, boundaries_um)
@@ -81,14 +90,17 @@ def foveon_passbands(
 
 
 def passbands_from_qe_table(
-    path: str | Path, optics_range_nm: tuple[float, float] | None = OPTICS_RANGE_NM
+    path: str | Path, optics_range_nm: NumberLike | None = OPTICS_RANGE_NM
 ) -> dict[str, Passband]:
     """b, g, r passbands from a user's measured QE table (CSV with columns wavelength, b, g, r).
 
     The file needs ``# wavelength_unit:`` metadata (see ``read_curve_file``); QE is a photon
-    response. Rows outside ``optics_range_nm`` are dropped (flat optics window, §3.6.6);
-    ``None`` keeps them all.
+    response. Rows outside ``optics_range_nm`` [nm] (a pair, or a length Quantity pair) are
+    dropped (flat optics window, §3.6.6); ``None`` keeps them all. Register the result as a
+    camera with ``register_bands(passbands_from_qe_table(path), replace=True)``.
     """
+    if optics_range_nm is not None:
+        optics_range_nm = tuple(np.asarray(value_in(optics_range_nm, "nm", "optics_range_nm")))
     curve = read_curve_file(path)
     missing = [b for b in FOVEON_BANDS if b not in curve.columns]
     if missing:

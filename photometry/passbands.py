@@ -8,6 +8,7 @@ thesis did with MATLAB's ``interp1(..., "pchip")`` (§7.2.5). Outside the knots 
 from __future__ import annotations
 
 import csv
+import importlib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +20,8 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .constants import ANGSTROM, NANOMETRE
+from .precision import require_x64
+from .units import NumberLike, value_in
 
 _UNITS = {"angstrom": ANGSTROM, "nm": NANOMETRE, "um": 1e-6, "m": 1.0}
 
@@ -37,14 +40,23 @@ class Passband(eqx.Module):
     name: str = eqx.field(static=True, default="")
 
     def __call__(self, wavelength: ArrayLike) -> Float[Array, "..."]:
-        """R_X(λ) at ``wavelength`` [m] (pchip inside the knots, 0 outside)."""
-        return pchip(wavelength, self.wavelength, self.response)
+        """R_X(λ) at ``wavelength`` [m] or a length Quantity (pchip inside the knots, 0
+        outside), shape of ``wavelength``."""
+        return pchip(value_in(wavelength, "m", "wavelength"), self.wavelength, self.response)
 
     def photon_response(self, wavelength: ArrayLike) -> Float[Array, "..."]:
-        """Photon-counting response R_X(λ)/λ at ``wavelength`` [m], peak-normalised on the knots
-        (inverse of Bessell & Murphy 2012 eq. A9)."""
+        """Photon-counting response R_X(λ)/λ at ``wavelength`` [m] or a length Quantity,
+        peak-normalised on the knots (inverse of Bessell & Murphy 2012 eq. A9)."""
+        wavelength = value_in(wavelength, "m", "wavelength")
         scale = jnp.max(self.response / self.wavelength)
         return self(wavelength) / jnp.asarray(wavelength) / scale
+
+    def pivot_wavelength(self) -> Float[Array, ""]:
+        """Pivot wavelength λ_p [m]: λ_p² = ∫ R_ph λ dλ / ∫ R_ph/λ dλ with the photon response
+        R_ph = R_X/λ, i.e. ∫ R_X dλ / ∫ R_X/λ² dλ (Tokunaga & Vacca 2005, eq. A16; synphot's
+        ``pivot``). Gauss–Legendre on the pchip knots, exact for the cubic pieces."""
+        nodes, weights = self.quadrature(order=3)
+        return jnp.sqrt(jnp.sum(weights) / jnp.sum(weights / nodes**2))
 
     def quadrature(
         self, order: int = 3, subdivisions: int = 1
@@ -71,9 +83,74 @@ class Passband(eqx.Module):
         return nodes, weights * self(nodes)
 
     def resample(self, wavelength: ArrayLike) -> Passband:
-        """The same curve on new knots ``wavelength`` [m] (shape-preserving pchip resampling)."""
-        grid = jnp.asarray(wavelength)
+        """The same curve on new knots ``wavelength`` [m] or a length Quantity (shape-preserving
+        pchip resampling)."""
+        grid = jnp.asarray(value_in(wavelength, "m", "wavelength"))
         return Passband(grid, self(grid), self.name)
+
+    @classmethod
+    def from_speclite(cls, response: object, name: str | None = None) -> Passband:
+        """A speclite ``FilterResponse`` (photon-counting response on its wavelengths [Å]) as an
+        energy passband (R_E ∝ λ R_ph, peak 1). ``name``: default the filter's name, e.g.
+        ``"sdss2010-r"``. Needs the optional package speclite."""
+        filters = _optional("speclite.filters", "speclite", "Passband.from_speclite")
+        if not isinstance(response, filters.FilterResponse):
+            raise TypeError(f"expected a speclite FilterResponse, got {type(response).__name__}")
+        wl = response.wavelength * filters.default_wavelength_unit
+        label = response.name if name is None else name
+        return passband_from_table(wl, response.response, "photon", label)
+
+    @classmethod
+    def from_synphot(
+        cls, bandpass: object, name: str = "", wavelength: ArrayLike | None = None
+    ) -> Passband:
+        """A synphot ``SpectralElement`` (photon-counting throughput) as an energy passband,
+        sampled on its ``waveset`` or on ``wavelength`` [m] / a length Quantity (needed for
+        analytic models without a waveset). Needs the optional package synphot."""
+        synphot = _optional("synphot", "synphot", "Passband.from_synphot")
+        if not isinstance(bandpass, synphot.SpectralElement):
+            raise TypeError(f"expected a synphot SpectralElement, got {type(bandpass).__name__}")
+        if wavelength is None:
+            if bandpass.waveset is None:
+                raise ValueError("this synphot bandpass has no waveset: pass wavelength=")
+            wl_m = bandpass.waveset.to_value("m")
+        else:
+            wl_m = np.asarray(value_in(wavelength, "m", "wavelength"), dtype=float)
+        throughput = np.asarray(bandpass(wl_m * 1e10).value)  # synphot's default unit: Å
+        return passband_from_table(wl_m, throughput, "photon", name)
+
+    @classmethod
+    def from_spectral_distribution(
+        cls, sd: object, kind: str = "energy", name: str | None = None
+    ) -> Passband:
+        """A colour-science ``SpectralDistribution`` (wavelengths [nm], colour's convention) as
+        a passband; ``kind`` says whether its values are an energy (default: CIE colour-matching
+        functions, camera sensitivities) or a photon-counting response. ``name``: default the
+        distribution's name."""
+        colour = _optional("colour", "colour-science", "Passband.from_spectral_distribution")
+        if not isinstance(sd, colour.SpectralDistribution):
+            raise TypeError(f"expected a colour SpectralDistribution, got {type(sd).__name__}")
+        label = sd.name if name is None else name
+        return passband_from_table(sd.wavelengths * NANOMETRE, sd.values, kind, label)
+
+    def to_spectral_distribution(self) -> object:
+        """The energy response on the knots as a colour-science ``SpectralDistribution``
+        (wavelengths [nm]); colour interpolates it with its own default interpolator."""
+        colour = _optional("colour", "colour-science", "Passband.to_spectral_distribution")
+        return colour.SpectralDistribution(
+            np.asarray(self.response), np.asarray(self.wavelength) / NANOMETRE, name=self.name
+        )
+
+
+def _optional(module: str, package: str, feature: str):
+    """Import an optional dependency, or say which package ``feature`` needs."""
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise ImportError(
+            f"{feature} needs the optional package {package!r}: pip install {package} "
+            '(or pip install "startrack-jax[interop]")'
+        ) from None
 
 
 def pchip(x: ArrayLike, knots: ArrayLike, values: ArrayLike) -> Float[Array, "..."]:
@@ -89,23 +166,26 @@ def pchip(x: ArrayLike, knots: ArrayLike, values: ArrayLike) -> Float[Array, "..
 
 
 def passband_from_table(
-    wavelength: ArrayLike, response: ArrayLike, kind: str = "energy", name: str = ""
+    wavelength: NumberLike, response: NumberLike, kind: str = "energy", name: str = ""
 ) -> Passband:
     """Validate a tabulated response and return it as a peak-normalised energy ``Passband``.
 
     Args:
-        wavelength: knots [m], shape ``(n,)``, strictly increasing, finite.
-        response: response at the knots, shape ``(n,)``, finite, ≥ 0, not all zero.
+        wavelength: knots [m] or a length Quantity (e.g. in nm), shape ``(n,)``, strictly
+            increasing, finite.
+        response: response at the knots, shape ``(n,)``, finite, ≥ 0, not all zero; a
+            dimensionless Quantity (e.g. in percent) is accepted.
         kind: ``"energy"`` or ``"photon"``; a photon-counting response is converted with
             R_E ∝ λ R_ph and renormalised to peak 1 (Bessell & Murphy 2012, eq. A9).
         name: band label.
 
     Raises:
         ValueError: on a non-monotonic or non-finite grid, a negative or all-zero response,
-            or an unknown ``kind``.
+            an unknown ``kind``, or a Quantity of the wrong physical type.
     """
-    wl = np.asarray(wavelength, dtype=np.float64)
-    r = np.asarray(response, dtype=np.float64)
+    require_x64("passband_from_table")
+    wl = np.asarray(value_in(wavelength, "m", "wavelength"), dtype=np.float64)
+    r = np.asarray(value_in(response, "", "response"), dtype=np.float64)
     if wl.ndim != 1 or wl.shape != r.shape or wl.size < 2:
         raise ValueError(f"passband {name!r}: need 1-D wavelength and response of equal length ≥ 2")
     if not (np.all(np.isfinite(wl)) and np.all(np.isfinite(r))):
@@ -118,9 +198,7 @@ def passband_from_table(
     if np.any(wl <= 0):
         raise ValueError(f"passband {name!r}: wavelengths must be positive")
     if np.any(r < 0):
-        raise ValueError(
-            f"passband {name!r}: negative response at index {int(np.argmax(r < 0))}"
-        )
+        raise ValueError(f"passband {name!r}: negative response at index {int(np.argmax(r < 0))}")
     if not np.any(r > 0):
         raise ValueError(f"passband {name!r}: response is zero everywhere")
     if kind == "photon":

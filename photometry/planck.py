@@ -4,6 +4,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from .constants import BOLTZMANN, PLANCK, SPEED_OF_LIGHT
+from .units import value_in
 
 
 def _bose_einstein(wavelength: ArrayLike, temperature: ArrayLike) -> Array:
@@ -17,14 +18,15 @@ def spectral_exitance(wavelength: ArrayLike, temperature: ArrayLike) -> Float[Ar
     """Spectral radiant exitance of a black body, M_e,λ(T, λ) [W m⁻² m⁻¹] (Eq. 7.2).
 
     Args:
-        wavelength: λ [m], broadcastable against ``temperature``.
-        temperature: T [K].
+        wavelength: λ [m] or a length Quantity, broadcastable against ``temperature``.
+        temperature: T [K] or a temperature Quantity.
 
     Returns:
-        2πhc²/λ⁵ / (exp(hc/λkT) − 1), broadcast shape of the inputs. Non-positive or NaN
-        temperatures give NaN (callers validate at the edge).
+        2πhc²/λ⁵ / (exp(hc/λkT) − 1) [W m⁻² m⁻¹] as a plain array, broadcast shape of the
+        inputs. Non-positive or NaN temperatures give NaN (callers validate at the edge).
     """
-    wavelength = jnp.asarray(wavelength)
+    wavelength = jnp.asarray(value_in(wavelength, "m", "wavelength"))
+    temperature = value_in(temperature, "K", "temperature")
     t = jnp.where(temperature > 0, temperature, jnp.nan)
     return 2.0 * jnp.pi * PLANCK * SPEED_OF_LIGHT**2 / wavelength**5 * _bose_einstein(wavelength, t)
 
@@ -33,8 +35,10 @@ def photon_exitance(wavelength: ArrayLike, temperature: ArrayLike) -> Float[Arra
     """Spectral photon exitance of a black body [photons s⁻¹ m⁻² m⁻¹] (Eq. 7.11 with C = 1).
 
     M_e,λ / (hc/λ) = 2πc/λ⁴ / (exp(hc/λkT) − 1); multiply by the dilution factor C (Eq. 7.9)
-    for the photon flux density received from a star.
+    for the photon flux density received from a star. Units of the arguments as
+    ``spectral_exitance`` (plain [m], [K] or Quantities).
     """
-    wavelength = jnp.asarray(wavelength)
+    wavelength = jnp.asarray(value_in(wavelength, "m", "wavelength"))
+    temperature = value_in(temperature, "K", "temperature")
     t = jnp.where(temperature > 0, temperature, jnp.nan)
     return 2.0 * jnp.pi * SPEED_OF_LIGHT / wavelength**4 * _bose_einstein(wavelength, t)

@@ -22,10 +22,12 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .bands import passband, vega_magnitude
+from .bands import passband, registry_generation, vega_magnitude
 from .passbands import Passband
 from .planck import spectral_exitance
+from .precision import require_x64
 from .spectra import Spectrum, band_flux, reference_spectrum
+from .units import NumberLike, value_in
 
 BandsLike = Sequence[str | Passband]
 
@@ -62,7 +64,7 @@ def photometric_system(
     """Build a ``PhotometricSystem`` from band names (see ``photometry.passband``) or Passbands.
 
     Args:
-        bands: names or ``Passband`` objects.
+        bands: names (packaged or ``register_band``-ed) or ``Passband`` objects, mixed freely.
         vega_magnitudes: m_Vega,X overrides by band name; defaults are the packaged choices
             (``photometry.vega_magnitude``), 0.03 for a user band not in the registry (§C.3).
         vega: the Vega spectrum; default CALSPEC alpha_lyr_stis_008.
@@ -70,6 +72,7 @@ def photometric_system(
 
     Traceable: a system built inside ``jax.grad`` from traced responses stays differentiable.
     """
+    require_x64("photometric_system")
     resolved = _resolve(bands)
     quad = [b.quadrature(order) for b in resolved]
     width = max(n.shape[0] for n, _ in quad)
@@ -83,6 +86,9 @@ def photometric_system(
 def _resolve(bands: BandsLike) -> list[Passband]:
     if isinstance(bands, str):
         raise TypeError("bands must be a sequence of band names, e.g. ('B', 'V'), not a string")
+    bad = [b for b in bands if not isinstance(b, str | Passband)]
+    if bad:
+        raise TypeError(f"a band is a name or a Passband, got {type(bad[0]).__name__}")
     resolved = [passband(b) if isinstance(b, str) else b for b in bands]
     names = [b.name for b in resolved]
     if len(set(names)) != len(names):
@@ -102,24 +108,27 @@ def _log_reference_flux(
 
 
 def system_magnitudes(
-    system: PhotometricSystem, temperature: Float[ArrayLike, "..."]
+    system: PhotometricSystem, temperature: NumberLike
 ) -> Float[Array, "... n_bands"]:
     """Black-body surface magnitudes m_BB,X(T) for every band of ``system`` (Eq. 7.5–7.6).
 
     Args:
         system: the bands.
-        temperature: T [K], any shape. A concrete T ≤ 0, infinite or NaN raises ``ValueError``
-            on the host, before compiled code runs; under a caller's ``jit`` (a traced T) the
-            compiled check (``equinox.error_if``) raises at run time instead.
+        temperature: T [K] or a temperature Quantity, any shape. A concrete T ≤ 0, infinite
+            or NaN raises ``ValueError`` on the host, before compiled code runs; under a
+            caller's ``jit`` (a traced T) the compiled check (``equinox.error_if``) raises at
+            run time instead.
 
     Returns:
         magnitudes, shape ``temperature.shape + (n_bands,)``.
     """
+    require_x64("system_magnitudes")
+    temperature = value_in(temperature, "K", "temperature")
     check_temperature(temperature)
     return _system_magnitudes(system, temperature)
 
 
-def check_temperature(temperature: ArrayLike, name: str = "temperature") -> None:
+def check_temperature(temperature: object, name: str = "temperature") -> None:
     """``ValueError`` unless every entry of a concrete ``temperature`` is finite and > 0 K (a
     traced value under ``jit`` is left to the compiled check)."""
     try:
@@ -127,17 +136,21 @@ def check_temperature(temperature: ArrayLike, name: str = "temperature") -> None
     except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
         return
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number or array of numbers [K], got "
-                         f"{temperature!r}") from None
+        raise ValueError(
+            f"{name} must be a number or array of numbers [K], got {temperature!r}"
+        ) from None
     bad = ~(np.isfinite(t) & (t > 0))
     if bad.any():
-        raise ValueError(f"{name} must be finite and > 0 K; got {t[bad].flat[0]!r} "
-                         f"({int(bad.sum())} of {t.size} values)")
+        raise ValueError(
+            f"{name} must be finite and > 0 K; got {t[bad].flat[0]!r} "
+            f"({int(bad.sum())} of {t.size} values)"
+        )
 
 
 @jax.jit
-def _system_magnitudes(system: PhotometricSystem, temperature: Float[ArrayLike, "..."]
-                       ) -> Float[Array, "... n_bands"]:
+def _system_magnitudes(
+    system: PhotometricSystem, temperature: Float[ArrayLike, "..."]
+) -> Float[Array, "... n_bands"]:
     t = jnp.asarray(temperature, dtype=system.nodes.dtype)
     t = eqx.error_if(t, ~(jnp.isfinite(t) & (t > 0)), "temperature must be finite and > 0 K")
     exitance = spectral_exitance(system.nodes, t[..., None, None])  # Eq. 7.2
@@ -159,13 +172,15 @@ def spectrum_magnitudes(
 
 
 def blackbody_magnitudes(
-    temperature: Float[ArrayLike, "..."], bands: PhotometricSystem | BandsLike
+    temperature: NumberLike, bands: PhotometricSystem | BandsLike
 ) -> Float[Array, "... n_bands"]:
     """Black-body surface magnitudes m_BB,X(T), shape ``[..., len(bands)]`` (Eq. 7.5–7.6).
 
-    ``bands``: names such as ``("B", "V", "I")``, Passbands, or a ``PhotometricSystem``.
-    One compiled call for the whole batch; systems built from names are cached. A concrete
-    temperature ≤ 0 K, infinite or NaN raises ``ValueError`` before compiled code runs.
+    ``temperature``: T [K] or a temperature Quantity. ``bands``: names such as
+    ``("B", "V", "I")`` (packaged or registered), Passbands (mixing allowed), or a
+    ``PhotometricSystem``. One compiled call for the whole batch; systems built from names are
+    cached. A concrete temperature ≤ 0 K, infinite or NaN raises ``ValueError`` before compiled
+    code runs.
     """
     return system_magnitudes(as_system(bands), temperature)
 
@@ -175,10 +190,11 @@ def as_system(bands: PhotometricSystem | BandsLike) -> PhotometricSystem:
     if isinstance(bands, PhotometricSystem):
         return bands
     if not isinstance(bands, str) and all(isinstance(b, str) for b in bands):
-        return _named_system(tuple(bands))
+        return _named_system(tuple(bands), registry_generation())
     return photometric_system(bands)
 
 
 @cache
-def _named_system(names: tuple[str, ...]) -> PhotometricSystem:
+def _named_system(names: tuple[str, ...], generation: int) -> PhotometricSystem:
+    """``generation`` (``registry_generation``) keys the cache: a re-registered name rebuilds."""
     return photometric_system(names)

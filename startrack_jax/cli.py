@@ -1,20 +1,30 @@
-"""The ``startrack`` command: run one experiment config, or all of them.
+"""The ``startrack`` command: run experiment configs, report the reproduction, bound, solve.
 
+Usage (also the ``--help`` text, ``DESCRIPTION``)::
+
+    startrack list [--experiments DIR]
     startrack run experiments/<name>.toml [--quick] [--out DIR]
     startrack reproduce [--quick] [--out DIR] [--experiments DIR]
+    startrack report [--results DIR] [--write FILE] [--readme FILE]
     startrack bound --diameter 0.05 --exposure 0.2 [--fov 20 --ra 0 --dec 90] [--catalog hip2]
     startrack solve IMAGE... [--fov DEG | --fov-range LO HI] [--json] [--plot DIR]
+
+Exit status: 0; 1 when an ``agree`` thesis value fails its tolerance (``run``, ``reproduce``,
+``report``); 2 for a user's mistake (one line ``startrack: error: ...``) or an ``[expected]``
+quantity the run did not compute; 130 when interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.metadata
+import json
 import sys
 import time
 from pathlib import Path
 
-from . import cli_solve
+from . import cli_solve, report
 from .config import load_config, parse_params
 from .errors import UsageError
 from .files import writable_dir
@@ -28,15 +38,32 @@ from .results import (
 )
 
 DEFAULT_EXPERIMENTS = Path("experiments")
+DESCRIPTION = """Star-tracker science after Fialho (2017): run the thesis' experiments and compare
+with its values, bound a tracker design, solve real frames.
+
+  startrack list                         the experiments and the thesis item of each
+  startrack run experiments/NAME.toml    one experiment (--quick: small, fast settings)
+  startrack reproduce [--quick]          all of them, then results/REPRODUCTION.md
+  startrack report --results DIR         the report again from saved results (no recomputing)
+  startrack bound --diameter D --exposure T     Cramer-Rao attitude bound (ch. 7)
+  startrack solve IMAGE...               attitude and WCS of real frames
+
+Exit status: 0 ok; 1 a thesis value marked 'agree' is outside its tolerance; 2 a usage error."""
 
 
-def run_experiment(path: str | Path, quick: bool = False, out: str | Path = "results",
-                   scheduler: str | None = None, workers: int | None = None) -> dict:
+def run_experiment(
+    path: str | Path,
+    quick: bool = False,
+    out: str | Path = "results",
+    scheduler: str | None = None,
+    workers: int | None = None,
+) -> dict:
     """Run one config: compute, print the comparison table, write ``out/<name>/``.
 
-    Returns the comparison rows, the path of the result JSON and the ``[expected]``
-    quantities the run did not compute (typos). Everything that can be checked beforehand is:
-    the config, ``[params]`` with and without ``[quick]``, and that ``out/<name>/`` is writable.
+    Returns the comparison rows, the path of the result JSON, the ``[expected]``
+    quantities the run did not compute (typos) and the parsed config. Everything that can be
+    checked beforehand is: the config, ``[params]`` with and without ``[quick]``, and that
+    ``out/<name>/`` is writable.
     """
     import matplotlib
 
@@ -54,8 +81,10 @@ def run_experiment(path: str | Path, quick: bool = False, out: str | Path = "res
     if scheduler or workers:
         names = {f.name for f in dataclasses.fields(params)}
         if not {"scheduler", "workers"} <= names:
-            raise UsageError(f"{path}: --scheduler/--workers: this experiment ({config.kind}) "
-                             "does not run on Dask")
+            raise UsageError(
+                f"{path}: --scheduler/--workers: this experiment ({config.kind}) "
+                "does not run on Dask"
+            )
         params = dataclasses.replace(params, scheduler=scheduler or "", workers=workers or 0)
     out_dir = writable_dir(Path(out) / config.name)  # before computing, not after
     start = time.perf_counter()
@@ -70,34 +99,186 @@ def run_experiment(path: str | Path, quick: bool = False, out: str | Path = "res
     print(f"-> {json_path}  ({elapsed:.1f} s)")
     for message in unknown:
         print(f"startrack: error: {message}", file=sys.stderr)
-    return dict(rows=rows, json=json_path, unknown=unknown)
+    return dict(rows=rows, json=json_path, unknown=unknown, config=config)
+
+
+def _configs(folder: str | Path) -> list[Path]:
+    configs = sorted(Path(folder).glob("*.toml"))
+    if not configs:
+        raise UsageError(f"no experiment configs (*.toml) in {folder}")
+    return configs
+
+
+def _list(args: argparse.Namespace) -> int:
+    """``startrack list``: every config's name, thesis item and path."""
+    configs = [load_config(p) for p in _configs(args.experiments)]
+    width = max(len(c.name) for c in configs)
+    for c in configs:
+        print(f"{c.name.ljust(width)}  {c.reproduces}  ({c.path})")
+    return 0
+
+
+def _failures(records: list[dict]) -> list[str]:
+    return [
+        f"{rec['name']}: {r['quantity']}"
+        for rec in records
+        for r in rec["rows"]
+        if r["status"] == "fails"
+    ]
+
+
+def _finish(records: list[dict], report_path: Path, header: dict, unknown: int) -> int:
+    """Write the report, print the summary and the failures; the exit status."""
+    json_path = report.write_report(report_path, records, header)
+    print(f"\n{report.summary_line(records)}")
+    failures = _failures(records)
+    for f in failures:
+        print(f"  FAILS: {f}")
+    print(f"-> {report_path}, {json_path}")
+    return 2 if unknown else 1 if failures else 0
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    """``startrack reproduce``: run every config, then write the report into ``--out``."""
+    paths = _configs(args.experiments)
+    for p in paths:  # a broken config fails before hours of computing, not after
+        load_config(p)
+    records, unknown = [], 0
+    for k, path in enumerate(paths, 1):
+        print(f"\n[{k}/{len(paths)}] {path.stem}", flush=True)
+        done = run_experiment(path, args.quick, args.out)
+        unknown += len(done["unknown"])
+        records.append(report.experiment_record(done["config"], done["rows"], args.quick))
+    header = _header(
+        paths, args.quick, time.strftime("%Y-%m-%d"), " ".join(["startrack", *sys.argv[1:]])
+    )
+    return _finish(records, Path(args.out) / "REPRODUCTION.md", header, unknown)
+
+
+def _report(args: argparse.Namespace) -> int:
+    """``startrack report``: the comparison redone from ``--results``' saved quantities."""
+    from .results import RunResult, comparison_rows
+
+    paths = _configs(args.experiments)
+    records, modes, finished = [], set(), []
+    for path in paths:
+        config = load_config(path)
+        saved = Path(args.results) / config.name / "result.json"
+        try:
+            payload = json.loads(saved.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise UsageError(
+                f"{saved}: no saved result for {path}; run "
+                f"`startrack run {path}` with --out {args.results}"
+            ) from None
+        quantities = {k: float(v) for k, v in payload["quantities"].items()}
+        prov = payload["provenance"]
+        modes.add(bool(prov["quick"]))
+        finished.append(prov["finished"][:10])
+        rows = comparison_rows(config, RunResult(quantities))
+        records.append(report.experiment_record(config, rows, bool(prov["quick"])))
+    if len(modes) > 1:
+        raise UsageError(f"{args.results}: mixes --quick and full results")
+    header = _header(paths, modes.pop(), max(finished), report.REGENERATE)
+    write = Path(args.write) if args.write else Path(args.results) / "REPRODUCTION.md"
+    status = _finish(records, write, header, 0)
+    if args.readme:
+        readme = Path(args.readme)
+        try:
+            text = report.replace_readme_table(
+                readme.read_text(encoding="utf-8"), report.readme_table(records)
+            )
+        except ValueError as err:
+            raise UsageError(f"{readme}: {err}") from None
+        readme.write_text(text, encoding="utf-8")
+        print(f"-> {readme} (experiments table)")
+    return status
+
+
+def _header(paths: list[Path], quick: bool, finished: str, command: str) -> dict:
+    return dict(
+        quick=quick, finished=finished, config_hash=report.config_hash(paths), command=command
+    )
+
+
+def _version() -> str:
+    try:
+        return importlib.metadata.version("startrack-jax")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown (not installed)"
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="startrack", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = argparse.ArgumentParser(
+        prog="startrack",
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"startrack {_version()}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    lst = sub.add_parser("list", help="the experiment configs and the thesis item of each")
     run = sub.add_parser("run", help="run one experiment config")
-    run.add_argument("config", help="an experiment config (experiments/<name>.toml)")
-    run.add_argument("--scheduler", default=None,
-                     help="Dask scheduler address: Monte Carlo chunks run on that cluster")
-    run.add_argument("--workers", type=int, default=None,
-                     help="run Monte Carlo chunks on a local Dask cluster of N processes")
-    rep = sub.add_parser("reproduce", help="run every config in the experiments folder")
-    rep.add_argument("--experiments", default=str(DEFAULT_EXPERIMENTS))
+    run.add_argument(
+        "config",
+        metavar="CONFIG",
+        help="an experiment config file, e.g. experiments/table_5_3_v01_position.toml"
+        " (startrack list shows them all)",
+    )
+    run.add_argument(
+        "--scheduler",
+        default=None,
+        help="Dask scheduler address: Monte Carlo chunks run on that cluster",
+    )
+    run.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="run Monte Carlo chunks on a local Dask cluster of N processes",
+    )
+    rep = sub.add_parser(
+        "reproduce",
+        help="run every config, then write REPRODUCTION.md (and reproduction.json) into --out",
+    )
+    rpt = sub.add_parser(
+        "report",
+        help="write REPRODUCTION.md again from saved results "
+        "(compared with the current configs, nothing recomputed)",
+    )
+    rpt.add_argument(
+        "--results", default="results", help="the --out folder of an earlier run (default: results)"
+    )
+    rpt.add_argument(
+        "--write",
+        default=None,
+        help="report file (default: RESULTS/REPRODUCTION.md); the JSON goes beside it",
+    )
+    rpt.add_argument(
+        "--readme", default=None, help="also regenerate the experiments table of this README"
+    )
+    for p in (lst, rep, rpt):
+        p.add_argument(
+            "--experiments",
+            default=str(DEFAULT_EXPERIMENTS),
+            help="folder of experiment configs (default: experiments)",
+        )
     for p in (run, rep):
         p.add_argument("--quick", action="store_true", help="small, fast settings")
         p.add_argument("--out", default="results", help="results folder (default: results)")
     bnd = sub.add_parser("bound", help="Cramér-Rao attitude bound of a tracker design (ch. 7)")
     bnd.add_argument("--diameter", type=float, required=True, help="aperture diameter D [m]")
     bnd.add_argument("--exposure", type=float, required=True, help="exposure time t [s]")
-    bnd.add_argument("--catalog", default="hip2", help="hip2 (default), gaia, hip_main, "
-                     "tycho2, 2mass")
+    bnd.add_argument(
+        "--catalog", default="hip2", help="hip2 (default), gaia, hip_main, tycho2, 2mass"
+    )
     bnd.add_argument("--path", default=None, help="catalogue file(s) for hip_main/tycho2/2mass")
     bnd.add_argument("--magnitude", default=None, help="band giving C (default per catalogue)")
     bnd.add_argument("--colour", default=None, help="colour giving T, e.g. B-V ('none': fixed T)")
-    bnd.add_argument("--fov", type=float, default=None, help="square FOV full width [deg]; "
-                     "omit for the ideal 4π tracker")
+    bnd.add_argument(
+        "--fov",
+        type=float,
+        default=None,
+        help="square FOV full width [deg]; omit for the ideal 4π tracker",
+    )
     bnd.add_argument("--ra", type=float, default=0.0, help="boresight RA [deg]")
     bnd.add_argument("--dec", type=float, default=90.0, help="boresight Dec [deg]")
     bnd.add_argument("--roll", type=float, default=0.0, help="roll about the boresight [deg]")
@@ -111,22 +292,15 @@ def main(argv: list[str] | None = None) -> int:
             return _bound(args)
         if args.command == "solve":
             return cli_solve.run(args)
+        if args.command == "list":
+            return _list(args)
         if args.command == "run":
             done = run_experiment(args.config, args.quick, args.out, args.scheduler, args.workers)
-            return 2 if done["unknown"] else 0
-        configs = sorted(Path(args.experiments).glob("*.toml"))
-        if not configs:
-            print(f"no experiment configs in {args.experiments}", file=sys.stderr)
-            return 2
-        disagree, unknown = [], 0
-        for path in configs:
-            done = run_experiment(path, args.quick, args.out)
-            rows, unknown = done["rows"], unknown + len(done["unknown"])
-            disagree += [f"{path.stem}: {r['quantity']}" for r in rows if r["agrees"] is False]
-        print(f"\n{len(configs)} experiments; {len(disagree)} thesis values outside tolerance")
-        for d in disagree:
-            print(f"  {d}")
-        return 2 if unknown else 0
+            failed = any(r["status"] == "fails" for r in done["rows"])
+            return 2 if done["unknown"] else 1 if failed else 0
+        if args.command == "report":
+            return _report(args)
+        return _reproduce(args)
     except _USER_ERRORS as err:  # a user's mistake: one line, no traceback (a bug keeps its)
         print(f"startrack: error: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
@@ -138,12 +312,22 @@ def main(argv: list[str] | None = None) -> int:
 # What main reports as one line with exit status 2: validation failures (UsageError, raised by
 # the config parser, the catalogue readers, the checkpoint loader, the argument checks) and the
 # operating system's refusals for the paths the user named.
-_USER_ERRORS = (UsageError, FileNotFoundError, PermissionError, IsADirectoryError,
-                NotADirectoryError)
+_USER_ERRORS = (
+    UsageError,
+    FileNotFoundError,
+    PermissionError,
+    IsADirectoryError,
+    NotADirectoryError,
+)
 
 
-_CATALOG_PHOTOMETRY = {"hip2": ("V", "B-V"), "hip_main": ("V", "B-V"), "gaia": ("G", "none"),
-                       "tycho2": ("VT", "BT-VT"), "2mass": ("J", "J-H")}
+_CATALOG_PHOTOMETRY = {
+    "hip2": ("V", "B-V"),
+    "hip_main": ("V", "B-V"),
+    "gaia": ("G", "none"),
+    "tycho2": ("VT", "BT-VT"),
+    "2mass": ("J", "J-H"),
+}
 
 
 def _bound(args: argparse.Namespace) -> int:
@@ -165,26 +349,34 @@ def _bound(args: argparse.Namespace) -> int:
         total += len(chunk)
         used += int(ok.sum())
         vectors.append(chunk.unit_vectors()[ok])
-        fisher.append(np.asarray(bound.centroid_fisher(t[ok], c[ok], args.diameter,
-                                                       args.exposure)))
+        fisher.append(np.asarray(bound.centroid_fisher(t[ok], c[ok], args.diameter, args.exposure)))
     if used == 0:
-        raise UsageError(f"catalogue {args.catalog}: none of its {total} stars has a finite "
-                         f"{magnitude} magnitude and {colour_arg} colour")
+        raise UsageError(
+            f"catalogue {args.catalog}: none of its {total} stars has a finite "
+            f"{magnitude} magnitude and {colour_arg} colour"
+        )
     r, f = np.concatenate(vectors), np.concatenate(fisher)
     if args.fov is None:
         theta = float(bound.theta_rms(bound.attitude_fisher(r, f)))
         where = "ideal spherical tracker (4π sr)"
     else:
-        th, n = bound.fov_bound(r, f, np.deg2rad(args.ra), np.deg2rad(args.dec), args.fov,
-                                np.deg2rad(args.roll))
-        theta, where = float(th[0]), (f"{args.fov:g}° square FOV at RA {args.ra:g}°, "
-                                      f"Dec {args.dec:g}°: {int(n[0])} stars")
+        th, n = bound.fov_bound(
+            r, f, np.deg2rad(args.ra), np.deg2rad(args.dec), args.fov, np.deg2rad(args.roll)
+        )
+        theta, where = (
+            float(th[0]),
+            (f"{args.fov:g}° square FOV at RA {args.ra:g}°, Dec {args.dec:g}°: {int(n[0])} stars"),
+        )
         if not np.isfinite(theta):
-            raise UsageError(f"{where}: too few stars to determine an attitude "
-                             "(θ_rms,min is unbounded); widen --fov or point elsewhere")
+            raise UsageError(
+                f"{where}: too few stars to determine an attitude "
+                "(θ_rms,min is unbounded); widen --fov or point elsewhere"
+            )
     g = theta * args.diameter**2 * args.exposure**0.5  # Eq. 7.23
-    print(f"catalogue {args.catalog}: {used} of {total} stars usable "
-          f"({magnitude}, {colour_arg}; T clamped to {args.t_min:g}-{args.t_max:g} K)")
+    print(
+        f"catalogue {args.catalog}: {used} of {total} stars usable "
+        f"({magnitude}, {colour_arg}; T clamped to {args.t_min:g}-{args.t_max:g} K)"
+    )
     print(where)
     print(f"D = {args.diameter:g} m, t = {args.exposure:g} s")
     print(f"theta_rms,min = {theta:.4g} rad = {np.rad2deg(theta) * 3600:.4g} arcsec")
@@ -217,8 +409,9 @@ def _check_bound_args(args: argparse.Namespace) -> tuple[str, tuple[str, str] | 
     if args.t_min >= args.t_max:
         raise UsageError(f"--t-min ({args.t_min:g} K) must be below --t-max ({args.t_max:g} K)")
     if args.catalog not in _CATALOG_PHOTOMETRY:
-        raise UsageError(f"unknown catalogue {args.catalog!r}; known "
-                         f"{', '.join(_CATALOG_PHOTOMETRY)}")
+        raise UsageError(
+            f"unknown catalogue {args.catalog!r}; known {', '.join(_CATALOG_PHOTOMETRY)}"
+        )
     if args.path is not None and args.catalog != "2mass":
         for part in args.path.split(","):
             if not Path(part).is_file():
@@ -232,8 +425,9 @@ def _check_bound_args(args: argparse.Namespace) -> tuple[str, tuple[str, str] | 
     known = set(ph.band_names())
     for band in (magnitude, *(colour or ())):
         if band not in known:
-            raise UsageError(f"unknown band {band!r} (in --magnitude/--colour); known "
-                             f"{', '.join(sorted(known))}")
+            raise UsageError(
+                f"unknown band {band!r} (in --magnitude/--colour); known {', '.join(sorted(known))}"
+            )
     return magnitude, colour, colour_arg
 
 

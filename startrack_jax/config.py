@@ -5,8 +5,8 @@ A config has four tables::
     [experiment]  name, kind (the runner), reproduces (thesis table/figure), seed, description
     [params]      the runner's parameters (checked against its parameter dataclass)
     [quick]       overrides applied with ``--quick`` (small, fast settings for CI)
-    [expected]    thesis values: quantity = { value = ..., tol = ..., rel = false, log = false,
-                  note = "" }
+    [expected]    thesis values: quantity = { value = ..., status = "agree" | "differs: why",
+                  tolerance ..., note = "" } (format and comparison: ``startrack_jax.expected``)
 
 ``expected`` is read only by the comparison printed beside the results; runners never see it.
 """
@@ -24,33 +24,10 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from .errors import UsageError
+from .expected import STATUSES, Expected
 from .files import plain_name
 
 T = TypeVar("T")
-
-
-@dataclass(frozen=True)
-class Expected:
-    """One thesis value and the tolerance within which ours counts as agreeing.
-
-    ``tol`` is absolute, relative to ``value`` when ``rel`` is true, or in decades
-    (|log10(ours/value)| ≤ tol) when ``log`` is true (order-of-magnitude thesis estimates).
-    """
-
-    quantity: str
-    value: float
-    tol: float
-    rel: bool = False
-    note: str = ""
-    log: bool = False
-
-    def agrees(self, ours: float) -> bool:
-        """Whether ``ours`` is within tolerance of the thesis value."""
-        if self.log:
-            return bool(ours > 0 and self.value > 0 and abs(math.log10(ours / self.value))
-                        <= self.tol)
-        limit = self.tol * abs(self.value) if self.rel else self.tol
-        return abs(ours - self.value) <= limit
 
 
 @dataclass(frozen=True)
@@ -100,22 +77,87 @@ def _table(data: dict, key: str, path: Path) -> dict:
 
 
 def _expected(path: Path, quantity: str, entry: Any) -> Expected:
+    """Parse one ``[expected]`` entry (format: ``startrack_jax.expected``)."""
     where = f"{path}: [expected] {quantity!r}"
-    _check(isinstance(entry, dict) and "value" in entry and "tol" in entry,
-           f"{where} needs {{ value = ..., tol = ... }}")
-    bad = set(entry) - {"value", "tol", "rel", "note", "log"}
+    _check(
+        isinstance(entry, dict) and "value" in entry and "status" in entry,
+        f'{where} needs {{ value = ..., status = "agree" | "differs: <reason>" }}',
+    )
+    bad = set(entry) - {
+        "value",
+        "status",
+        "tol",
+        "rel",
+        "log",
+        "why",
+        "binomial",
+        "thesis_n",
+        "note",
+    }
     _check(not bad, f"{where} has unknown keys {sorted(bad)}")
-    value, tol = _finite(entry["value"], f"{where} value"), _finite(entry["tol"], f"{where} tol")
-    _check(tol >= 0, f"{where} tol must be >= 0, got {tol!r}")
+    value = _finite(entry["value"], f"{where} value")
+    text = entry["status"]
+    _check(isinstance(text, str), f"{where} status must be a string, got {text!r}")
+    status, _, reason = (part.strip() for part in text.partition(":"))
+    _check(
+        status in STATUSES,
+        f"{where} status must be 'agree', 'differs: <reason>' or "
+        f"'not reproduced: <reason>', got {text!r}",
+    )
+    need = "agree takes no reason" if status == "agree" else f"{status} needs a reason"
+    _check((status == "agree") == (not reason), f"{where}: {need} (status = {text!r})")
+    strings = {}
+    for key in ("why", "binomial", "note"):
+        strings[key] = entry.get(key, "")
+        _check(isinstance(strings[key], str), f"{where} {key} must be a string")
     flags = {}
     for key in ("rel", "log"):
-        flag = entry.get(key, False)
-        _check(isinstance(flag, bool), f"{where} {key} must be true or false, got {flag!r}")
-        flags[key] = flag
+        flags[key] = entry.get(key, False)
+        _check(
+            isinstance(flags[key], bool), f"{where} {key} must be true or false, got {flags[key]!r}"
+        )
     _check(not (flags["rel"] and flags["log"]), f"{where}: rel and log exclude each other")
-    note = entry.get("note", "")
-    _check(isinstance(note, str), f"{where} note must be a string, got {note!r}")
-    return Expected(quantity, value, tol, flags["rel"], note, flags["log"])
+    tol = entry.get("tol")
+    if tol is not None:
+        tol = _finite(tol, f"{where} tol")
+        _check(tol >= 0, f"{where} tol must be >= 0, got {tol!r}")
+        _check(not strings["binomial"], f"{where}: tol and binomial exclude each other")
+        _check(bool(strings["why"]), f"{where}: a tol needs its one-line justification, why = ...")
+    else:
+        _check(
+            not (flags["rel"] or flags["log"] or strings["why"]),
+            f"{where}: rel, log and why belong to a tol",
+        )
+    thesis_n = entry.get("thesis_n", 0)
+    _check(
+        _is_number(thesis_n) and math.isfinite(thesis_n) and thesis_n >= 0,
+        f"{where} thesis_n must be a number >= 0, got {thesis_n!r}",
+    )
+    _check(
+        bool(strings["binomial"]) or "thesis_n" not in entry,
+        f"{where}: thesis_n belongs to binomial",
+    )
+    _check(
+        not strings["binomial"] or 0 <= value <= 1,
+        f"{where}: a binomial value is a rate in [0, 1], got {value!r}",
+    )
+    _check(
+        status != "agree" or tol is not None or bool(strings["binomial"]),
+        f"{where}: status agree needs a tolerance (tol + why, or binomial)",
+    )
+    return Expected(
+        quantity,
+        value,
+        status,
+        reason,
+        tol,
+        flags["rel"],
+        flags["log"],
+        strings["why"],
+        strings["binomial"],
+        float(thesis_n),
+        strings["note"],
+    )
 
 
 def load_config(path: str | Path) -> ExperimentConfig:
@@ -152,17 +194,24 @@ def load_config(path: str | Path) -> ExperimentConfig:
     description = exp.get("description", "")
     _check(isinstance(description, str), f"{path}: [experiment] description must be a string")
     seed = exp.get("seed", 0)
-    _check(isinstance(seed, int) and not isinstance(seed, bool) and 0 <= seed < 2**63,
-           f"{path}: [experiment] seed must be an integer in [0, 2^63), got {seed!r}")
+    _check(
+        isinstance(seed, int) and not isinstance(seed, bool) and 0 <= seed < 2**63,
+        f"{path}: [experiment] seed must be an integer in [0, 2^63), got {seed!r}",
+    )
     params, quick = _table(data, "params", path), _table(data, "quick", path)
     stray = set(quick) - set(params)
     _check(not stray, f"{path}: [quick] overrides keys not in [params]: {sorted(stray)}")
     expected = [_expected(path, q, e) for q, e in _table(data, "expected", path).items()]
     return ExperimentConfig(
-        name=exp["name"], kind=exp["kind"], reproduces=exp["reproduces"],
-        description=description, seed=seed,
-        params=types.MappingProxyType(params), quick=types.MappingProxyType(quick),
-        expected=tuple(expected), path=str(path),
+        name=exp["name"],
+        kind=exp["kind"],
+        reproduces=exp["reproduces"],
+        description=description,
+        seed=seed,
+        params=types.MappingProxyType(params),
+        quick=types.MappingProxyType(quick),
+        expected=tuple(expected),
+        path=str(path),
     )
 
 
@@ -179,15 +228,16 @@ def parse_params(cls: type[T], params: Mapping[str, Any], where: str = "") -> T:
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = set(params) - set(fields)
     if unknown:
-        raise ConfigError(f"{where}: unknown parameters {sorted(unknown)}; known "
-                          f"{sorted(fields)}")
+        raise ConfigError(f"{where}: unknown parameters {sorted(unknown)}; known {sorted(fields)}")
     hints = typing.get_type_hints(cls)
     values = {}
     for name, value in params.items():
         values[name] = _coerce(value, hints[name], f"{where}: parameter {name!r}")
     missing = [
-        n for n, f in fields.items()
-        if n not in values and f.default is dataclasses.MISSING
+        n
+        for n, f in fields.items()
+        if n not in values
+        and f.default is dataclasses.MISSING
         and f.default_factory is dataclasses.MISSING
     ]
     if missing:
@@ -229,8 +279,10 @@ def _coerce(value: Any, hint: Any, where: str) -> Any:
         key_hint, value_hint = typing.get_args(hint)
         if not isinstance(value, Mapping):
             raise ConfigError(f"{where} must be a table, got {value!r}")
-        return {_coerce(k, key_hint, where): _coerce(v, value_hint, f"{where}[{k!r}]")
-                for k, v in value.items()}
+        return {
+            _coerce(k, key_hint, where): _coerce(v, value_hint, f"{where}[{k!r}]")
+            for k, v in value.items()
+        }
     if hint is float:
         if not _is_number(value) or not math.isfinite(value):
             raise ConfigError(f"{where} must be a number (finite), got {value!r}")

@@ -22,18 +22,15 @@ capacity dropped stars) and scenes the identifier answered ``OVERFLOW`` are coun
 never scored. Attitude error: Eq. 4.8 (the thesis' first-order θ ≈ ‖C_E − C_T‖_F/√2) unless
 ``setup.exact_error``. Table columns: rate of error > 1° (both severe classes), rate of
 error > 30°, success rate (attitude with error ≤ 1°), failure rate (no attitude: every status
-but IDENTIFIED), mean error of the successes, run time. Per star (what PTASE could not check):
-an identified star is correct iff its catalogue row equals the truth (the observation
-catalogue row mapped to the identification catalogue); stars fainter than the identification
-catalogue and false stars that receive an id are incorrect. A histogram of the attitude errors
-of identified scenes has logarithmic bins (``HIST_EDGES_ARCSEC``).
+but IDENTIFIED), mean error of the successes, run time; and per star (what PTASE could not
+check) the correct and incorrect identifications as ``scoring`` defines them. A histogram of
+the attitude errors of identified scenes has logarithmic bins (``HIST_EDGES_ARCSEC``).
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
-import functools
 import hashlib
 import math
 from collections.abc import Callable
@@ -46,7 +43,6 @@ import numpy as np
 from tqdm import tqdm
 
 from . import observe as ob
-from .catalog import StarTable, load_hipparcos2, merge_close_stars
 from .checkpoints import CheckpointError as CheckpointError  # re-exported
 from .checkpoints import (
     chunk_name,
@@ -60,9 +56,10 @@ from .checkpoints import (
 from .checkpoints import plan as _plan
 from .errors import UsageError
 from .montecarlo_dask import chunk_results
-from .starid.pairs import PairDatabase, build_database
+from .scoring import Score, score
+from .starid.config import PyramidConfig, Status
+from .starid.pairs import PairDatabase
 from .starid.pyramid import identify
-from .starid.reference import PyramidConfig, Status
 
 ARCSEC_PER_RAD = 180 * 3600 / math.pi
 NAS_PER_ARCSEC = 10**9  # integer unit of the error sums (nano-arcsecond)
@@ -71,19 +68,42 @@ FORMAT_VERSION = 2  # 2: chunks carry a sha256; source-derived fingerprint
 HIST_EDGES_ARCSEC = np.concatenate([[0.0], np.logspace(-1, 6, 71)])
 
 COUNT_KEYS = (
-    "scenes", "truncated", "overflow", "scored",
-    "status_identified", "status_no_match", "status_ambiguous", "status_too_few_stars",
-    "status_gave_up", "status_rejected", "status_mirror_image",
-    "error_gt_1deg", "error_gt_30deg", "success", "attitude_nonfinite",
-    "success_error_sum_nas", "success_error_sq_sum_mas2",
-    "stars_observed", "stars_false", "stars_not_in_identification_catalogue",
-    "stars_identified", "stars_correct", "stars_incorrect", "stars_incorrect_false",
-    "stars_incorrect_not_in_catalogue", "scenes_with_incorrect_star",
+    "scenes",
+    "truncated",
+    "overflow",
+    "scored",
+    "status_identified",
+    "status_no_match",
+    "status_ambiguous",
+    "status_too_few_stars",
+    "status_gave_up",
+    "status_rejected",
+    "status_mirror_image",
+    "error_gt_1deg",
+    "error_gt_30deg",
+    "success",
+    "attitude_nonfinite",
+    "success_error_sum_nas",
+    "success_error_sq_sum_mas2",
+    "stars_observed",
+    "stars_false",
+    "stars_not_in_identification_catalogue",
+    "stars_identified",
+    "stars_correct",
+    "stars_incorrect",
+    "stars_incorrect_false",
+    "stars_incorrect_not_in_catalogue",
+    "scenes_with_incorrect_star",
 )
-_STATUS_KEYS = {Status.IDENTIFIED: "status_identified", Status.NO_MATCH: "status_no_match",
-                Status.AMBIGUOUS: "status_ambiguous", Status.TOO_FEW_STARS: "status_too_few_stars",
-                Status.GAVE_UP: "status_gave_up", Status.REJECTED: "status_rejected",
-                Status.MIRROR_IMAGE: "status_mirror_image"}
+_STATUS_KEYS = {
+    Status.IDENTIFIED: "status_identified",
+    Status.NO_MATCH: "status_no_match",
+    Status.AMBIGUOUS: "status_ambiguous",
+    Status.TOO_FEW_STARS: "status_too_few_stars",
+    Status.GAVE_UP: "status_gave_up",
+    Status.REJECTED: "status_rejected",
+    Status.MIRROR_IMAGE: "status_mirror_image",
+}
 
 
 def identification_rows(observation_ids, identification_ids) -> np.ndarray:
@@ -147,140 +167,80 @@ class MonteCarloSetup:
         cfg = self.observation
         curves = cfg.curves or ob.analytic_curves()
         static = dataclasses.replace(cfg, curves=None)
-        parts = [repr(static), repr(self.pyramid), str(self.block), str(self.exact_error),
-                 f"{getattr(self.identifier, '__module__', '')}."
-                 f"{getattr(self.identifier, '__qualname__', repr(self.identifier))}",
-                 str(int(seed)), str(FORMAT_VERSION), repr((curves.magx0, curves.step)),
-                 str(self.database.min_sep_deg), str(self.database.fov_deg),
-                 str(self.database.kvector.size)]
+        parts = [
+            repr(static),
+            repr(self.pyramid),
+            str(self.block),
+            str(self.exact_error),
+            f"{getattr(self.identifier, '__module__', '')}."
+            f"{getattr(self.identifier, '__qualname__', repr(self.identifier))}",
+            str(int(seed)),
+            str(FORMAT_VERSION),
+            repr((curves.magx0, curves.step)),
+            str(self.database.min_sep_deg),
+            str(self.database.fov_deg),
+            str(self.database.kvector.size),
+        ]
         h.update("\n".join(parts).encode())
         roots = (__name__, getattr(self.identifier, "__module__", None) or __name__)
         h.update(source_fingerprint(roots).encode())  # chunks of other code never mix
-        for a in (curves.detection, curves.centroid_sigma_px, curves.magnitude_sigma,
-                  curves.magnitude_bias, self.index.vectors, self.index.magnitudes,
-                  self.index.colours, self.index.ids, self.database.vectors,
-                  self.database.magnitudes, self.database.colours, self.database.pairs,
-                  self.id_map):
+        for a in (
+            curves.detection,
+            curves.centroid_sigma_px,
+            curves.magnitude_sigma,
+            curves.magnitude_bias,
+            self.index.vectors,
+            self.index.magnitudes,
+            self.index.colours,
+            self.index.ids,
+            self.database.vectors,
+            self.database.magnitudes,
+            self.database.colours,
+            self.database.pairs,
+            self.id_map,
+        ):
             h.update(np.ascontiguousarray(np.asarray(a)).tobytes())
         return h.hexdigest()
-
-
-@functools.lru_cache(maxsize=4)
-def _merged_hipparcos2(radius_deg: float) -> StarTable:
-    return merge_close_stars(load_hipparcos2(), radius_deg)[0]
-
-
-def thesis_setup(order: str = "position", pyramid: PyramidConfig | None = None,
-                 false_star_rate: float = 0.0, *, observation_limit: float = 7.0,
-                 identification_limit: float = 5.0, fov_deg: float = 25.457,
-                 resolution: int = 128, m_offset: float = -0.42, tolerance_arcsec: float = 170.0,
-                 min_sep_deg: float = 1.06295, size_ratio: float = 1.5,
-                 merge_radius_deg: float = 0.05, false_stars: ob.FalseStars | None = None,
-                 block: int = 100, curves: str = "analytic",
-                 identifier: Callable[..., Any] = identify) -> MonteCarloSetup:
-    """The §5.4.2 configuration: merged Hipparcos-2 (PROC_CAT, 0.05°), observation catalogue
-    V ≤ 7.0, identification catalogue V ≤ 5.0 (a subset), 25.457° square FOV, 128 px,
-    m_offset −0.42, δθ = 170″ (``tolerance_arcsec`` replaces the pyramid's), min_sep 1.06295°,
-    k-vector size ratio 1.5.
-
-    Args:
-        order: observed list sorted by "position" (Tables 5.3–5.5) or "magnitude" (5.6–5.9).
-        pyramid: identifier switches (default ``PyramidConfig.v01()``, Table 5.3).
-        false_star_rate: mean false stars per scene (``FalseStars`` defaults otherwise; the
-            thesis ran none, §5.4.11.3); ``false_stars`` gives the full model instead.
-        curves: observation curves by name (``observe.named_curves``: "analytic", or "image"
-            for the curves measured on rendered STAR-1000 frames).
-        identifier: as ``MonteCarloSetup.identifier``.
-    """
-    pyramid = PyramidConfig.v01() if pyramid is None else pyramid
-    pyramid = dataclasses.replace(pyramid, tolerance_arcsec=float(tolerance_arcsec))
-    merged = _merged_hipparcos2(float(merge_radius_deg))
-    v = merged.magnitude("V")
-    observed = merged.select(np.flatnonzero(v <= observation_limit))
-    ident = merged.select(np.flatnonzero(v <= identification_limit))
-    fs = false_stars if false_stars is not None else ob.FalseStars(rate=float(false_star_rate))
-    cfg = ob.ObservationConfig(fov_deg=fov_deg, resolution=resolution, m_offset=m_offset,
-                               order=order, false_stars=fs, curves=ob.named_curves(curves))
-    colours = (("B", "V"), ("V", "I"))
-    index = ob.build_sky_index(observed, cfg, colours=colours)
-    database = build_database(ident, fov_deg, min_sep_deg=min_sep_deg, size_ratio=size_ratio)
-    if tuple(database.colour_bands) != colours:
-        raise ValueError(f"database colours {database.colour_bands} differ from {colours}")
-    id_map = identification_rows(observed.ids, database.ids)
-    label = (f"thesis §5.4.2: merged HIP2 V<={observation_limit:g} observed, "
-             f"V<={identification_limit:g} identified, order={order}, curves={curves}")
-    return MonteCarloSetup(index, cfg, database, pyramid, id_map, block=block, label=label,
-                           identifier=identifier)
 
 
 # ----------------------------------------------------------------------------- scoring
 
 
-def attitude_errors(true: np.ndarray, estimated: np.ndarray, exact: bool = False) -> np.ndarray:
-    """Attitude error [rad] per scene (Eq. 4.8, or Eq. 4.7 with ``exact``), numpy row by row
-    so that a scene's value does not depend on the batch it is in."""
-    t = np.asarray(true, dtype=np.float64).reshape(-1, 9)
-    e = np.asarray(estimated, dtype=np.float64).reshape(-1, 9)
-    if exact:
-        c = (np.einsum("bi,bi->b", t, e) - 1) / 2
-        return np.arccos(np.clip(c, -1.0, 1.0))
-    return np.sqrt(0.5 * np.einsum("bi,bi->b", e - t, e - t))
-
-
-def score(mask, true_rows, truncated, true_attitudes, ids, status, attitudes, id_map,
-          exact_error: bool = False) -> tuple[dict[str, int], np.ndarray]:
-    """Integer counts (``COUNT_KEYS``) and the attitude-error histogram of a batch of scenes.
-
-    Args:
-        mask: valid entries ``(B, n)``; true_rows: observation-catalogue row of each entry
-            (−1: false star or padding); truncated: simulator flag ``(B,)``;
-        true_attitudes, attitudes: ``(B, 3, 3)``; ids: identifier's identification-catalogue
-            rows ``(B, n)`` (−1: none); status: ``(B,)`` ``Status`` values;
-        id_map: observation row → identification row (−1: absent).
-    """
-    mask = np.asarray(mask, bool)
-    true_rows = np.asarray(true_rows, np.int64)
-    ids = np.asarray(ids, np.int64)
-    status = np.asarray(status, np.int64)
-    truncated = np.asarray(truncated, bool)
-    overflow = (status == Status.OVERFLOW) & ~truncated
-    scored = ~truncated & ~overflow
+def tally(sc: Score) -> tuple[dict[str, int], np.ndarray]:
+    """Integer counts (``COUNT_KEYS``) and the attitude-error histogram of a scored batch: the
+    severity classes and per-star counts over the *scored* scenes only (module docstring)."""
     c = dict.fromkeys(COUNT_KEYS, 0)
-    c["scenes"], c["truncated"] = len(status), int(truncated.sum())
-    c["overflow"], c["scored"] = int(overflow.sum()), int(scored.sum())
+    c["scenes"], c["truncated"] = len(sc.status), int(sc.truncated.sum())
+    c["overflow"], c["scored"] = int(sc.overflow.sum()), int(sc.scored.sum())
     for s, key in _STATUS_KEYS.items():
-        c[key] = int(np.sum(scored & (status == s)))
-    ident = scored & (status == Status.IDENTIFIED)
-    err = np.full(len(status), np.nan)
-    if ident.any():
-        err[ident] = attitude_errors(np.asarray(true_attitudes)[ident],
-                                     np.asarray(attitudes)[ident], exact_error)
-    err_arcsec = err * ARCSEC_PER_RAD
-    finite = ident & np.isfinite(err)
+        c[key] = int(np.sum(sc.scored & (sc.status == s)))
+    ident = sc.scored & sc.identified
+    err_arcsec = sc.error * ARCSEC_PER_RAD
+    finite = ident & np.isfinite(sc.error)
     gt1 = finite & (err_arcsec > 3600.0)
     ok = finite & (err_arcsec <= 3600.0)
-    c["error_gt_1deg"], c["error_gt_30deg"] = int(gt1.sum()), int(np.sum(gt1 & (err_arcsec
-                                                                                > 108000.0)))
+    c["error_gt_1deg"] = int(gt1.sum())
+    c["error_gt_30deg"] = int(np.sum(gt1 & (err_arcsec > 108000.0)))
     c["success"], c["attitude_nonfinite"] = int(ok.sum()), int(np.sum(ident & ~finite))
-    c["success_error_sum_nas"] = int(np.sum(np.rint(err_arcsec[ok] * NAS_PER_ARCSEC)
-                                            .astype(np.int64)))
-    c["success_error_sq_sum_mas2"] = int(np.sum(np.rint((err_arcsec[ok] * 1e3) ** 2)
-                                                .astype(np.int64)))
+    c["success_error_sum_nas"] = int(
+        np.sum(np.rint(err_arcsec[ok] * NAS_PER_ARCSEC).astype(np.int64))
+    )
+    c["success_error_sq_sum_mas2"] = int(
+        np.sum(np.rint((err_arcsec[ok] * 1e3) ** 2).astype(np.int64))
+    )
     hist = np.histogram(err_arcsec[finite], HIST_EDGES_ARCSEC)[0].astype(np.int64)
-    # per star, scored scenes only
-    valid = mask & scored[:, None]
-    truth = np.where(true_rows >= 0, np.asarray(id_map)[np.maximum(true_rows, 0)], -1)
-    is_false = valid & (true_rows < 0)
-    not_in_cat = valid & (true_rows >= 0) & (truth < 0)
-    got = valid & (ids >= 0)
-    correct = got & (ids == truth) & (truth >= 0)
-    wrong = got & ~correct
-    c["stars_observed"], c["stars_false"] = int(valid.sum()), int(is_false.sum())
-    c["stars_not_in_identification_catalogue"] = int(not_in_cat.sum())
-    c["stars_identified"], c["stars_correct"] = int(got.sum()), int(correct.sum())
+    keep = sc.scored[:, None]  # per star, scored scenes only
+    wrong = sc.incorrect & keep
+    c["stars_observed"] = int(np.sum(sc.observed & keep))
+    c["stars_false"] = int(np.sum(sc.false_star & keep))
+    c["stars_not_in_identification_catalogue"] = int(np.sum(sc.not_in_catalogue & keep))
+    c["stars_identified"], c["stars_correct"] = (
+        int(np.sum(sc.got & keep)),
+        int(np.sum(sc.correct & keep)),
+    )
     c["stars_incorrect"] = int(wrong.sum())
-    c["stars_incorrect_false"] = int(np.sum(wrong & is_false))
-    c["stars_incorrect_not_in_catalogue"] = int(np.sum(wrong & not_in_cat))
+    c["stars_incorrect_false"] = int(np.sum(wrong & sc.false_star))
+    c["stars_incorrect_not_in_catalogue"] = int(np.sum(wrong & sc.not_in_catalogue))
     c["scenes_with_incorrect_star"] = int(np.sum(wrong.any(axis=1)))
     return c, hist
 
@@ -288,27 +248,27 @@ def score(mask, true_rows, truncated, true_attitudes, ids, status, attitudes, id
 # ----------------------------------------------------------------------------- running
 
 
-def simulate_range(setup: MonteCarloSetup, key: jax.Array, start: int, stop: int):
-    """Scenes ``start … stop − 1`` as numpy (vectors, magnitudes, colours, mask, true rows,
-    true attitudes, truncated), simulated in aligned blocks (module docstring)."""
+def simulate_range(
+    setup: MonteCarloSetup, key: jax.Array, start: int, stop: int
+) -> tuple[ob.Scenes, ob.Truth]:
+    """Scenes ``start … stop − 1`` and their truth (numpy-backed), simulated in aligned blocks
+    (module docstring)."""
     b = setup.block
-    parts = []
-    for first in range(start // b * b, stop, b):
-        scenes, truth = ob.simulate(setup.index, setup.observation, key, b, start=first)
-        parts.append((scenes.vectors, scenes.magnitudes, scenes.colours, scenes.mask,
-                      truth.ids, truth.attitudes, truth.truncated))
+    parts = [
+        jax.tree.map(np.asarray, ob.simulate(setup.index, setup.observation, key, b, start=first))
+        for first in range(start // b * b, stop, b)
+    ]
     cut = slice(start - start // b * b, stop - start // b * b)
-    return tuple(np.concatenate([np.asarray(p[k]) for p in parts])[cut] for k in range(7))
+    return jax.tree.map(lambda *xs: np.concatenate(xs)[cut], *parts)
 
 
-def run_chunk(setup: MonteCarloSetup, key: jax.Array, start: int, stop: int
-              ) -> tuple[dict[str, int], np.ndarray]:
+def run_chunk(
+    setup: MonteCarloSetup, key: jax.Array, start: int, stop: int
+) -> tuple[dict[str, int], np.ndarray]:
     """Simulate, identify and score scenes ``start … stop − 1``."""
-    vec, mag, col, mask, rows, att, trunc = simulate_range(setup, key, start, stop)
-    scenes = ob.Scenes(vec, mag, col, mask)
+    scenes, truth = simulate_range(setup, key, start, stop)
     res = setup.identifier(setup.database, scenes, setup.pyramid)
-    return score(mask, rows, trunc, att, res.ids, res.status, res.attitudes, setup.id_map,
-                 setup.exact_error)
+    return tally(score(scenes, truth, res, setup.id_map, setup.exact_error))
 
 
 @dataclass(frozen=True)
@@ -356,22 +316,30 @@ class MonteCarloResult:
             "rate of scenes with a misidentified star": c["scenes_with_incorrect_star"] / n,
             "star correct identification rate (per observed star)": c["stars_correct"] / stars,
             "star incorrect identification rate (per observed star)": c["stars_incorrect"] / stars,
-            "star incorrect identification rate (per identified star)":
-                c["stars_incorrect"] / got,
-            "fraction of observed stars not in the identification catalogue":
-                c["stars_not_in_identification_catalogue"] / stars,
+            "star incorrect identification rate (per identified star)": c["stars_incorrect"] / got,
+            "fraction of observed stars not in the identification catalogue": c[
+                "stars_not_in_identification_catalogue"
+            ]
+            / stars,
             "fraction of scenes truncated (not scored)": c["truncated"] / max(self.n_scenes, 1),
             "fraction of scenes overflowed (not scored)": c["overflow"] / max(self.n_scenes, 1),
         }
 
 
-def run_monte_carlo(setup: MonteCarloSetup, n_scenes: int, seed: int, chunk: int = 1000,
-                    out_dir: str | Path | None = None, progress: bool = True,
-                    max_chunks: int | None = None, client: Any = None) -> MonteCarloResult:
+def run_monte_carlo(
+    setup: MonteCarloSetup,
+    n_scenes: int,
+    seed: int,
+    chunk: int = 1000,
+    out_dir: str | Path | None = None,
+    progress: bool = True,
+    max_chunks: int | None = None,
+    client: Any = None,
+) -> MonteCarloResult:
     """Run (or resume, or extend) the Monte Carlo of ``setup`` over scenes 0 … n − 1.
 
     Args:
-        setup: ``thesis_setup(...)`` or any ``MonteCarloSetup``.
+        setup: ``presets.thesis_setup(...)`` or any ``MonteCarloSetup``.
         n_scenes: scenes in the run.
         seed: PRNG seed (scene i uses ``fold_in(PRNGKey(seed), i)``).
         chunk: scenes per chunk (the unit of checkpointing); results do not depend on it.
@@ -389,8 +357,12 @@ def run_monte_carlo(setup: MonteCarloSetup, n_scenes: int, seed: int, chunk: int
             seed, is used by another run at the same time (lock), or holds a chunk that fails
             its checks (``checkpoints.load_chunk``; the run stops, naming the file).
     """
-    for name, value, lo in (("n_scenes", n_scenes, 0), ("chunk", chunk, 1), ("seed", seed, 0),
-                            ("max_chunks", 0 if max_chunks is None else max_chunks, 0)):
+    for name, value, lo in (
+        ("n_scenes", n_scenes, 0),
+        ("chunk", chunk, 1),
+        ("seed", seed, 0),
+        ("max_chunks", 0 if max_chunks is None else max_chunks, 0),
+    ):
         if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lo:
             raise UsageError(f"{name} must be an integer >= {lo}, got {value!r}")
     fp = setup.fingerprint(seed)
@@ -400,18 +372,44 @@ def run_monte_carlo(setup: MonteCarloSetup, n_scenes: int, seed: int, chunk: int
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
             stack.enter_context(folder_lock(out))
-            existing = open_folder(out, fp, dict(
-                seed=int(seed), label=setup.label, format=FORMAT_VERSION,
-                pyramid=repr(setup.pyramid),
-                observation=repr(dataclasses.replace(setup.observation, curves=None)),
-                edges_arcsec=HIST_EDGES_ARCSEC.tolist()))
-        return _run_plan(setup, seed, fp, _plan(existing, n_scenes, chunk), n_scenes, chunk,
-                         out, progress, max_chunks, client)
+            existing = open_folder(
+                out,
+                fp,
+                dict(
+                    seed=int(seed),
+                    label=setup.label,
+                    format=FORMAT_VERSION,
+                    pyramid=repr(setup.pyramid),
+                    observation=repr(dataclasses.replace(setup.observation, curves=None)),
+                    edges_arcsec=HIST_EDGES_ARCSEC.tolist(),
+                ),
+            )
+        return _run_plan(
+            setup,
+            seed,
+            fp,
+            _plan(existing, n_scenes, chunk),
+            n_scenes,
+            chunk,
+            out,
+            progress,
+            max_chunks,
+            client,
+        )
 
 
-def _run_plan(setup: MonteCarloSetup, seed: int, fp: str, plan, n_scenes: int, chunk: int,
-              out: Path | None, progress: bool, max_chunks: int | None,
-              client: Any = None) -> MonteCarloResult:
+def _run_plan(
+    setup: MonteCarloSetup,
+    seed: int,
+    fp: str,
+    plan,
+    n_scenes: int,
+    chunk: int,
+    out: Path | None,
+    progress: bool,
+    max_chunks: int | None,
+    client: Any = None,
+) -> MonteCarloResult:
     key = jax.random.PRNGKey(seed)
     todo = [(s, e) for s, e, p in plan if p is None]
     todo = todo if max_chunks is None else todo[:max_chunks]
@@ -424,8 +422,14 @@ def _run_plan(setup: MonteCarloSetup, seed: int, fp: str, plan, n_scenes: int, c
     hist = np.zeros(len(HIST_EDGES_ARCSEC) - 1, np.int64)
     seconds, used, done = 0.0, [], {}
     n_todo = sum(e - s for s, e, p in plan if p is None)
-    bar = tqdm(total=n_scenes, initial=n_scenes - n_todo, unit="scene", disable=not progress,
-               desc="Monte Carlo", dynamic_ncols=True)
+    bar = tqdm(
+        total=n_scenes,
+        initial=n_scenes - n_todo,
+        unit="scene",
+        disable=not progress,
+        desc="Monte Carlo",
+        dynamic_ncols=True,
+    )
     try:  # each finished chunk is checkpointed at once, wherever it ran
         for (s, e), (c, h, dt) in chunk_results(run_chunk, setup, key, todo, client):
             if out is not None:
@@ -448,5 +452,6 @@ def _run_plan(setup: MonteCarloSetup, seed: int, fp: str, plan, n_scenes: int, c
         used.append((s, e))
     computed = sum(e - s for s, e in done)
     n_done = sum(e - s for s, e in used)
-    return MonteCarloResult(n_done, counts, hist, HIST_EDGES_ARCSEC.copy(), seconds,
-                            tuple(used), computed)
+    return MonteCarloResult(
+        n_done, counts, hist, HIST_EDGES_ARCSEC.copy(), seconds, tuple(used), computed
+    )

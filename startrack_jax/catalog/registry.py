@@ -14,7 +14,8 @@ def catalog_chunks(name: str, path: str | None = None) -> Iterator[StarTable]:
     ``hip2`` and ``gaia`` default to the packaged files; ``hip_main``, ``tycho2`` and ``2mass``
     need ``path`` (for 2MASS a glob or comma-separated list of ``psc_*.gz``; streamed).
     """
-    from . import load_gaia_bundle, load_hipparcos2
+    from .gaia_bundle import load_gaia_bundle
+    from .hipparcos2 import load_hipparcos2
 
     if name == "hip2":
         yield load_hipparcos2(path)

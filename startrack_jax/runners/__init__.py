@@ -1,6 +1,6 @@
 """Experiment runners, by config ``kind``: parameter dataclass and function(params, seed)."""
 
-from . import bound, catalogue, montecarlo, photometry, sensor, sensor_processing, starid, trust
+from . import bound, catalogue, montecarlo, photometry, sensor, sensor_processing, starid, tracking, trust
 
 RUNNERS = {
     "passband_curves": (photometry.PassbandCurves, photometry.run_passband_curves),
@@ -31,4 +31,5 @@ RUNNERS = {
                                       sensor.run_image_observation_model),
     "night_test": (sensor.NightTest, sensor.run_night_test),
     "false_match_calibration": (trust.FalseMatchCalibration, trust.run_false_match_calibration),
+    "tracking_sequences": (tracking.TrackingSequences, tracking.run_tracking_sequences),
 }

@@ -47,8 +47,10 @@ def run_catalogue_statistics(p: CatalogueStatistics, seed: int) -> RunResult:
         f"stars to V = {p.identification_limit:g} (merged)": float(len(ident)),
         "star pairs within the FOV diagonal": float(len(pairs)),
         "FOV diagonal [deg]": math.degrees(diagonal),
-        "input stars": float(stats.input_stars), "output stars": float(stats.output_stars),
-        "groups merged": float(stats.groups_merged), "merge iterations": float(stats.iterations),
+        "input stars": float(stats.input_stars),
+        "output stars": float(stats.output_stars),
+        "groups merged": float(stats.groups_merged),
+        "merge iterations": float(stats.iterations),
         "largest group": float(stats.largest_group),
         "stars flagged V outside Bessell table": float(np.sum(merged.flags["v_outside_table"])),
     }
@@ -99,9 +101,12 @@ def run_colour_colour(p: ColourColour, seed: int) -> RunResult:
     order = np.argsort(merged.magnitude("V"))[: p.n_brightest]
     bv, vi = merged.colour("B", "V")[order], merged.colour("V", "I")[order]
     ok = np.isfinite(bv) & np.isfinite(vi)
-    q = {"stars plotted": float(ok.sum()),
-         "correlation B-V, V-I": float(np.corrcoef(bv[ok], vi[ok])[0, 1]),
-         "median B-V": float(np.median(bv[ok])), "median V-I": float(np.median(vi[ok]))}
+    q = {
+        "stars plotted": float(ok.sum()),
+        "correlation B-V, V-I": float(np.corrcoef(bv[ok], vi[ok])[0, 1]),
+        "median B-V": float(np.median(bv[ok])),
+        "median V-I": float(np.median(vi[ok])),
+    }
     fig, ax = plt.subplots(figsize=(5, 5))
     ax.plot(bv[ok], vi[ok], ".", ms=2)
     ax.set(xlabel="B−V", ylabel="V−I", title=f"{p.n_brightest} brightest (merged Hipparcos-2)")
@@ -132,11 +137,13 @@ def run_observation_model(p: ObservationModel, seed: int) -> RunResult:
     scenes, truth = ob.simulate(index, cfg, key, p.n_scenes)
     mask, ids = np.asarray(scenes.mask), np.asarray(truth.ids)
     n_obs = mask.sum(axis=1)
-    q = {"pixel angle at the centre [arcsec]": math.degrees(cfg.pixel_pitch) * 3600,
-         "mean stars per scene": float(n_obs.mean()),
-         "fraction of scenes with >= 3 stars": float(np.mean(n_obs >= 3)),
-         "fraction of scenes with >= 4 stars": float(np.mean(n_obs >= 4)),
-         "fraction of scenes truncated": float(np.asarray(truth.truncated).mean())}
+    q = {
+        "pixel angle at the centre [arcsec]": math.degrees(cfg.pixel_pitch) * 3600,
+        "mean stars per scene": float(n_obs.mean()),
+        "fraction of scenes with >= 3 stars": float(np.mean(n_obs >= 3)),
+        "fraction of scenes with >= 4 stars": float(np.mean(n_obs >= 4)),
+        "fraction of scenes truncated": float(np.asarray(truth.truncated).mean()),
+    }
     # detection rate of catalogue stars near each anchor: detected / inside the FOV
     vec, mag = cat.unit_vectors(), np.asarray(cat.magnitude("V"))
     att = np.asarray(truth.attitudes)
@@ -149,7 +156,9 @@ def run_observation_model(p: ObservationModel, seed: int) -> RunResult:
         inside = (z > 0) & (np.abs(local[..., 0]) <= t * z) & (np.abs(local[..., 1]) <= t * z)
         hits = np.isin(detected_ids, near).sum()
         q[f"simulated detection rate at V = {m0:g} +- {p.anchor_halfwidth:g}"] = float(
-            hits / max(int(inside.sum()), 1))
+            hits / max(int(inside.sum()), 1)
+        )
+        q[f"stars in the FOV at V = {m0:g} +- {p.anchor_halfwidth:g}"] = float(inside.sum())
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.5))
     magx = curves.magx
     p_det, s_c, s_m, _ = (np.asarray(a) for a in curves.at(jnp.asarray(magx)))
@@ -158,8 +167,7 @@ def run_observation_model(p: ObservationModel, seed: int) -> RunResult:
     axes[1].plot(magx, s_m)
     axes[1].set(xlabel="magx", ylabel="magnitude σ [mag]")
     axes[2].plot(magx, p_det)
-    axes[2].plot(np.array(p.anchors) - p.m_offset, [0.99, 0.5, 0.01], "rx",
-                 label="thesis anchors")
+    axes[2].plot(np.array(p.anchors) - p.m_offset, [0.99, 0.5, 0.01], "rx", label="thesis anchors")
     axes[2].set(xlabel="magx", ylabel="detection probability")
     axes[2].legend()
     fig.tight_layout()

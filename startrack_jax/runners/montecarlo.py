@@ -7,8 +7,9 @@ from dataclasses import dataclass
 import matplotlib.pyplot as plt
 import numpy as np
 
-from startrack_jax.montecarlo import run_monte_carlo, thesis_setup
+from startrack_jax.montecarlo import run_monte_carlo
 from startrack_jax.montecarlo_dask import client_for
+from startrack_jax.presets import thesis_setup
 from startrack_jax.starid import PyramidConfig, identify, identify_reference
 
 from ..results import RunResult

@@ -11,10 +11,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from startrack_jax import observe as ob
+from startrack_jax.attitude import pointing_attitude
 from startrack_jax.catalog import load_hipparcos2
 from startrack_jax.sensor.camera import foveon_camera
 from startrack_jax.sensor.curves import ANALYTIC_ANCHOR_MAGX, CurveSimulation, image_curves
-from startrack_jax.sensor.night_test import night_test, pointing_attitude
+from startrack_jax.sensor.night_test import night_test
 
 from ..results import RunResult
 

@@ -17,21 +17,17 @@ from startrack_jax import observe as ob
 from startrack_jax.catalog import WorkingCatalog
 from startrack_jax.config import load_config, parse_params
 from startrack_jax.files import under
-from startrack_jax.montecarlo import (
-    HIST_EDGES_ARCSEC,
-    attitude_errors,
-    run_monte_carlo,
-    thesis_setup,
-)
+from startrack_jax.montecarlo import HIST_EDGES_ARCSEC, run_monte_carlo
+from startrack_jax.presets import thesis_setup
+from startrack_jax.scoring import score
 from startrack_jax.starid import (
     PyramidConfig,
-    Status,
     build_database,
     identify,
     identify_reference,
 )
+from startrack_jax.starid.config import ARCSEC
 from startrack_jax.starid.kernels import expected_time_to_discovery, worst_case_failure_count_sum
-from startrack_jax.starid.reference import ARCSEC
 
 from ..results import RunResult
 
@@ -265,11 +261,8 @@ def run_identification_accuracy(p: IdentificationAccuracy, seed: int) -> RunResu
         n = min(p.chunk, p.n_scenes - start)
         scenes, truth = ob.simulate(setup.index, obs, key, n, start=start)
         res = identify(db, scenes, cfg)
-        ids, status = np.asarray(res.ids, np.int64), np.asarray(res.status)
-        rows = np.asarray(truth.ids)
-        true_id = np.where(rows >= 0, id_map[np.maximum(rows, 0)], -1)
-        got = (ids >= 0) & np.asarray(scenes.mask)
-        wrong = got & (ids != true_id)
+        sc = score(scenes, truth, res, id_map)
+        ids, true_id, wrong = np.asarray(res.ids, np.int64), sc.true_ids, sc.incorrect
         near = np.zeros_like(wrong)
         w = np.argwhere(wrong & (true_id >= 0))
         if len(w):
@@ -277,13 +270,11 @@ def run_identification_accuracy(p: IdentificationAccuracy, seed: int) -> RunResu
             b = db.vectors[true_id[w[:, 0], w[:, 1]]]
             near[w[:, 0], w[:, 1]] = np.einsum("ij,ij->i", a, b) >= cos_double
         swap, misid = wrong & near, wrong & ~near
-        ok = status == Status.IDENTIFIED
-        err = np.full(n, np.nan)
-        err[ok] = attitude_errors(np.asarray(truth.attitudes)[ok], np.asarray(res.attitudes)[ok])
+        ok, err = sc.identified, sc.error
         hist += np.histogram(np.degrees(err[ok]) * 3600, HIST_EDGES_ARCSEC)[0]
         tot["scenes"] += n
         tot["identified"] += int(ok.sum())
-        tot["stars_identified"] += int(got.sum())
+        tot["stars_identified"] += int(sc.got.sum())
         tot["stars_wrong"] += int(wrong.sum())
         tot["swaps"] += int(swap.sum())
         tot["misids"] += int(misid.sum())

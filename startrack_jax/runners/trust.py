@@ -25,7 +25,8 @@ import numpy as np
 from scipy import stats
 
 from startrack_jax import observe as ob
-from startrack_jax.montecarlo import attitude_errors, thesis_setup
+from startrack_jax.attitude import attitude_error as attitude_errors
+from startrack_jax.presets import thesis_setup
 from startrack_jax.results import RunResult
 from startrack_jax.starid import PyramidConfig, Status, identify
 

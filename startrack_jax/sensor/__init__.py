@@ -9,23 +9,23 @@ Rendering (``camera``, ``rendering``): a ``Camera`` (the §4.4 STAR-1000 ``star1
 Processing (``processing``, ``segmentation``): column bias, background, extraction, centroids.
 """
 
+from ..attitude import pointing_attitude as pointing_attitude
 from .camera import Camera as Camera
 from .camera import SensorState as SensorState
 from .camera import foveon_camera as foveon_camera
 from .camera import ideal_state as ideal_state
 from .camera import sensor_state as sensor_state
 from .camera import star1000_camera as star1000_camera
+from .centroids import window_centroid as window_centroid
 from .curves import CurveSimulation as CurveSimulation
 from .curves import ImageCurves as ImageCurves
 from .curves import default_image_curves as default_image_curves
 from .curves import image_curves as image_curves
 from .night_test import NightTestResult as NightTestResult
 from .night_test import night_test as night_test
-from .night_test import pointing_attitude as pointing_attitude
 from .processing import correct_column_bias as correct_column_bias
 from .processing import estimate_background as estimate_background
 from .processing import extract_stars as extract_stars
-from .processing import window_centroid as window_centroid
 from .rendering import Frame as Frame
 from .rendering import RenderTruth as RenderTruth
 from .rendering import StarField as StarField

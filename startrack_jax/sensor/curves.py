@@ -15,7 +15,7 @@ only drawn. Here they are measured by Monte Carlo over frames rendered by ``rend
   truth (Fig. 4.9);
 * centroid and magnitude come from the §4.4 3 × 3 window centred on the pixel nearest the
   truth ("centred on the true position of the star"), background μ_bkg subtracted
-  (``processing.window_centroid``, Eq. 3.3–3.7); m_obs = −2.5 log10(B/B_ref) (Eq. 3.8) with
+  (``centroids.window_centroid``, Eq. 3.3–3.7); m_obs = −2.5 log10(B/B_ref) (Eq. 3.8) with
   B_ref the mean noiseless 3 × 3 window of a V = 0 star over sub-pixel positions, i.e. a
   perfectly calibrated tracker in the linear regime;
 * per magnitude bin, over the detected stars: per-axis centroid σ = RMS of the window centroid
@@ -23,7 +23,7 @@ only drawn. Here they are measured by Monte Carlo over frames rendered by ``rend
   (Fig. 4.7) and bias = mean(m_obs − V) (Fig. 4.8), the floors of §4.4 in quadrature.
 
 ``image_curves`` returns the raw table and ``ObservationCurves`` for ``observe``; with
-``ObservationConfig(curves=...)`` (or ``observe.named_curves("image")``) the simulator uses
+``ObservationConfig(curves=...)`` (or ``presets.named_curves("image")``) the simulator uses
 them in place of the analytic stand-in.
 """
 
@@ -37,9 +37,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..observe import ObservationCurves
+from ..observation_curves import ObservationCurves
 from .camera import Camera, sensor_state, star1000_camera
-from .processing import extract_stars, window_centroid
+from .centroids import window_centroid
+from .processing import extract_stars
 from .rendering import expected_image_pixels, render_pixels, star_electrons
 
 # Fig. 4.9 anchors of the analytic model (§5.4.2): 99 %, 50 %, 1 % at m_V = 3.37, 4.466, 5.20
@@ -268,5 +269,5 @@ def image_curves(settings: CurveSimulation = CurveSimulation(), seed: int = 0,
 @cache
 def default_image_curves() -> ObservationCurves:
     """The image-derived curves at the default ``CurveSimulation`` and seed 0 (computed once
-    per process, ~1 min on 2 cores): what ``observe.named_curves("image")`` returns."""
+    per process, ~1 min on 2 cores): what ``presets.named_curves("image")`` returns."""
     return image_curves().observation_curves()

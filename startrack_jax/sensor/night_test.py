@@ -37,18 +37,6 @@ DIGITAL_UNIT_SCALE = 16.0  # 12-bit frames scaled to 16 bits (§3.6.5)
 PAIRS = ((0, 1), (0, 2), (1, 2))  # b−g, b−r, g−r
 
 
-def pointing_attitude(ra_deg: float, dec_deg: float, roll_deg: float = 0.0) -> np.ndarray:
-    """Attitude matrix (rows: tracker x, y, z in ICRS) with boresight z at (ra, dec) [deg]; at
-    roll 0, x points east and y north (image x grows eastwards, y northwards)."""
-    a, d, r = (math.radians(v) for v in (ra_deg, dec_deg, roll_deg))
-    z = np.array([math.cos(d) * math.cos(a), math.cos(d) * math.sin(a), math.sin(d)])
-    east = np.array([-math.sin(a), math.cos(a), 0.0])
-    north = np.cross(z, east)
-    x = math.cos(r) * east + math.sin(r) * north
-    y = np.cross(z, x)
-    return np.stack([x, y, z])
-
-
 def _small_rotation(ax: float, ay: float) -> np.ndarray:
     """Rotation by small angles about the tracker x and y axes [rad]."""
     cx, sx, cy, sy = math.cos(ax), math.sin(ax), math.cos(ay), math.sin(ay)
@@ -147,7 +135,7 @@ def night_test(camera: Camera, table: StarTable, named: dict[str, int], attitude
         camera: the night-test camera (``foveon_camera``, possibly a sub-frame).
         table: the catalogue (Hipparcos-2).
         named: star name → catalogue id (HIP) of the stars to tabulate.
-        attitude: nominal attitude (``pointing_attitude``).
+        attitude: nominal attitude (``attitude.pointing_attitude``).
         key: randomness (device pattern, jitter, noise).
         n_frames: frames (thesis: 8). magnitude_limit: faintest catalogue V rendered.
         jitter_px: per-frame pointing jitter, uniform ±jitter_px along x and y [px].

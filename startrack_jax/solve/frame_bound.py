@@ -99,7 +99,7 @@ def frame_bound(image: np.ndarray, solution: Solution, stars: ExtractedStars) ->
     """The frame's own bound (module docstring) for a solved frame: ``image`` [ADU], its
     ``solution`` and the extracted ``stars`` it was solved from."""
     import bound
-    from startrack_jax.sensor.processing import pixelated_centroid_crb
+    from startrack_jax.sensor.centroids import pixelated_centroid_crb
 
     from ..projection import CameraGeometry, pixel_to_vector
 

@@ -72,11 +72,15 @@ class PairDatabase:
     def pair_indices(self, start: int = 0, stop: int | None = None) -> np.ndarray:
         """Pairs ``start … stop − 1`` as an ``(m, 2)`` view of the interleaved array."""
         stop = self.n_pairs if stop is None else stop
-        return self.pairs[2 * start: 2 * stop].reshape(-1, 2)
+        return self.pairs[2 * start : 2 * stop].reshape(-1, 2)
 
 
-def build_database(catalog: WorkingCatalog | StarTable, fov_deg: float,
-                   min_sep_deg: float | None = None, size_ratio: float = 1.5) -> PairDatabase:
+def build_database(
+    catalog: WorkingCatalog | StarTable,
+    fov_deg: float,
+    min_sep_deg: float | None = None,
+    size_ratio: float = 1.5,
+) -> PairDatabase:
     """Pyramid's databases for ``catalog`` (in its order: index = row) and a square FOV.
 
     Args:
@@ -113,10 +117,15 @@ def build_database(catalog: WorkingCatalog | StarTable, fov_deg: float,
     order = np.lexsort((ij[:, 1], ij[:, 0], cos))
     ij, cos = ij[order], cos[order]
     return PairDatabase(
-        vectors=vec, magnitudes=np.asarray(catalog.magnitudes, dtype=np.float64),
+        vectors=vec,
+        magnitudes=np.asarray(catalog.magnitudes, dtype=np.float64),
         colours=np.asarray(catalog.colours, dtype=np.float64).reshape(len(vec), -1),
-        ids=np.asarray(catalog.ids, dtype=np.int64), colour_bands=tuple(catalog.colour_bands),
-        pairs=np.ascontiguousarray(ij, dtype=np.int32).reshape(-1), cosines=cos,
-        kvector=build_kvector(cos, size_ratio), fov_deg=float(fov_deg), min_sep_deg=min_sep,
+        ids=np.asarray(catalog.ids, dtype=np.int64),
+        colour_bands=tuple(catalog.colour_bands),
+        pairs=np.ascontiguousarray(ij, dtype=np.int32).reshape(-1),
+        cosines=cos,
+        kvector=build_kvector(cos, size_ratio),
+        fov_deg=float(fov_deg),
+        min_sep_deg=min_sep,
         max_sep_deg=max_sep,
     )

@@ -79,92 +79,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import IntEnum
 from functools import lru_cache
 
 import numpy as np
 
 from ..attitude import estimate_attitude
 from .acceptance import chance_identification_probability
+from .config import ARCSEC, COLLINEAR, PyramidConfig, Status
 from .kernels import kernel_sequence
 from .kvector import kvector_query
 from .pairs import PairDatabase
-
-ARCSEC = math.pi / (180 * 3600)
-# |triple product| below which a triad counts as collinear (no handedness). A real triad at
-# ≥ 1° separations with 1″ of centroid noise has |b_i·(b_j × b_k)| ≳ 1e-9; rounding gives 1e-16.
-COLLINEAR = 1e-12
-
-
-class Status(IntEnum):
-    """Outcome of identifying one scene (module docstring for the precise rules)."""
-
-    IDENTIFIED = 0
-    NO_MATCH = 1
-    AMBIGUOUS = 2
-    TOO_FEW_STARS = 3
-    GAVE_UP = 4
-    OVERFLOW = 5  # batched identifier only: a fixed capacity was exceeded
-    REJECTED = 6  # a pyramid was confirmed, but no false-match probability below the threshold
-    MIRROR_IMAGE = 7  # not identified, but its mirror image is (flipped readout, a mirror)
-
-
-@dataclass(frozen=True)
-class PyramidConfig:
-    """Every switch of the identifier (thesis §5.3–5.4; defaults: mfPyramid v03 core).
-
-    Attributes:
-        tolerance_arcsec: δθ, the pair-length tolerance [″] (§5.4.2: 170).
-        kernel_kind: "PS" (original) or "EPS" (§5.3.2; mfPyramid v01+).
-        max_kernels: kernels tried before giving up (§5.3.5; v02+: 15); None: unlimited.
-        mirror_check_all_triads: mirror test for every candidate triangle (v03, §5.3.4);
-            False: the v01/original behaviour (step 4 of the module docstring).
-        magnitude_tolerance: open-interval magnitude filter [mag] (§5.3.6; thesis 0.9); None: off.
-        colour_tolerances: one tolerance [mag] or None per colour column (§5.3.7; thesis 0.9,
-            0.9 for B−V, V−I); None: no colour filter.
-        min_sep_deg: smallest usable separation [deg] of an observed pair; None: the
-            database's (0.03 × FOV diagonal by default).
-    """
-
-    tolerance_arcsec: float = 170.0
-    kernel_kind: str = "EPS"
-    max_kernels: int | None = 15
-    mirror_check_all_triads: bool = True
-    magnitude_tolerance: float | None = None
-    colour_tolerances: tuple[float | None, ...] | None = None
-    min_sep_deg: float | None = None
-    max_false_match: float | None = None
-    mirror_test: bool = False
-
-    def __post_init__(self) -> None:
-        if not self.tolerance_arcsec > 0:
-            raise ValueError("tolerance_arcsec must be positive")
-        if self.kernel_kind not in ("PS", "EPS"):
-            raise ValueError(f"kernel_kind must be 'PS' or 'EPS', not {self.kernel_kind!r}")
-        if self.max_kernels is not None and self.max_kernels < 1:
-            raise ValueError("max_kernels must be None or >= 1")
-        if self.magnitude_tolerance is not None and not self.magnitude_tolerance > 0:
-            raise ValueError("magnitude_tolerance must be None or positive")
-        if self.max_false_match is not None and not 0 < self.max_false_match <= 1:
-            raise ValueError(f"max_false_match must be None or in (0, 1], got "
-                             f"{self.max_false_match!r}")
-        if self.colour_tolerances is not None:
-            object.__setattr__(self, "colour_tolerances", tuple(self.colour_tolerances))
-            if any(t is not None and not t > 0 for t in self.colour_tolerances):
-                raise ValueError("colour tolerances must be None or positive")
-
-    @classmethod
-    def v01(cls) -> PyramidConfig:
-        """mfPyramid v01 (§5.4.4): EPS, no kernel limit, mirror test skipped for a unique
-        triangle when n ≥ 4, no filters."""
-        return cls(max_kernels=None, mirror_check_all_triads=False)
-
-    @classmethod
-    def v03(cls) -> PyramidConfig:
-        """mfPyramid v03 with every feature on (Table 5.9): 15 kernels, mirror test for all
-        triads, magnitude and B−V, V−I filters at ±0.9."""
-        return cls(max_kernels=15, mirror_check_all_triads=True, magnitude_tolerance=0.9,
-                   colour_tolerances=(0.9, 0.9))
 
 
 @dataclass(frozen=True)
@@ -227,8 +151,9 @@ def _passes(obs: np.ndarray, cat: np.ndarray, tol: float | None) -> np.ndarray:
 class _Scene:
     """Per-scene state: observed geometry and the cached candidate-pair windows."""
 
-    def __init__(self, db: PairDatabase, v: np.ndarray, m: np.ndarray, c: np.ndarray,
-                 config: PyramidConfig):
+    def __init__(
+        self, db: PairDatabase, v: np.ndarray, m: np.ndarray, c: np.ndarray, config: PyramidConfig
+    ):
         self.db, self.v, self.m, self.c, self.config = db, v, m, c, config
         cosines = np.clip(v @ v.T, -1.0, 1.0)
         self.theta = np.arccos(cosines)
@@ -287,8 +212,12 @@ class _Scene:
         at = np.arange(total) - np.repeat(first, cnt) + np.repeat(lo, cnt)
         big_i, big_j, big_k = a1[rep], b1[rep], c2[at]
         n_cat = self.db.n_stars
-        jk = np.concatenate([w_jk[:, 0].astype(np.int64) * n_cat + w_jk[:, 1],
-                             w_jk[:, 1].astype(np.int64) * n_cat + w_jk[:, 0]])
+        jk = np.concatenate(
+            [
+                w_jk[:, 0].astype(np.int64) * n_cat + w_jk[:, 1],
+                w_jk[:, 1].astype(np.int64) * n_cat + w_jk[:, 0],
+            ]
+        )
         jk.sort()
         key = big_j * n_cat + big_k
         pos = np.minimum(np.searchsorted(jk, key), len(jk) - 1)
@@ -322,8 +251,9 @@ class _Scene:
         s_cat = handedness(np.einsum("ti,ti->t", r[:, 0], np.cross(r[:, 1], r[:, 2])))
         return tri[(s_cat == s_obs) & (s_cat != 0)]
 
-    def star_candidates(self, r: int, obs: tuple[int, int, int],
-                        cat: tuple[int, int, int]) -> np.ndarray:
+    def star_candidates(
+        self, r: int, obs: tuple[int, int, int], cat: tuple[int, int, int]
+    ) -> np.ndarray:
         """Catalogue stars matching observed star r's separations to the identified triad."""
         cand = None
         for o, s in zip(obs, cat, strict=True):
@@ -351,8 +281,14 @@ def proper_match(v: np.ndarray, catalog_vectors: np.ndarray, local: np.ndarray) 
     return bool(np.linalg.det(v[got].T @ catalog_vectors[local[got]]) > COLLINEAR)
 
 
-def pyramid_false_match(local: np.ndarray, n: int, confirmed: bool, n_catalogue: int,
-                        tolerance_arcsec: float, n_tried: int) -> float:
+def pyramid_false_match(
+    local: np.ndarray,
+    n: int,
+    confirmed: bool,
+    n_catalogue: int,
+    tolerance_arcsec: float,
+    n_tried: int,
+) -> float:
     """Step 8's P for a confirmed kernel's identities ``local`` (scipy's binomial: the
     oracle the batched identifier's jax.scipy betainc is checked against)."""
     from scipy import stats
@@ -365,8 +301,14 @@ def pyramid_false_match(local: np.ndarray, n: int, confirmed: bool, n_catalogue:
     return float(min(1.0, n_tried * stats.binom.sf(k - 1, n - n_pyr, p)))
 
 
-def identify_scene(database: PairDatabase, vectors, magnitudes, colours=None, mask=None,
-                   config: PyramidConfig = PyramidConfig()) -> SceneResult:
+def identify_scene(
+    database: PairDatabase,
+    vectors,
+    magnitudes,
+    colours=None,
+    mask=None,
+    config: PyramidConfig = PyramidConfig(),
+) -> SceneResult:
     """Identify one scene with the reference Pyramid (module docstring), mirror test included.
 
     Args:
@@ -385,13 +327,15 @@ def identify_scene(database: PairDatabase, vectors, magnitudes, colours=None, ma
     mirrored = _identify_once(database, flipped, magnitudes, colours, mask, config)
     tried = res.n_kernels + mirrored.n_kernels
     if mirrored.status == Status.IDENTIFIED:
-        return SceneResult(res.ids, Status.MIRROR_IMAGE, tried, res.attitude, res.kernel,
-                           mirrored.false_match)
+        return SceneResult(
+            res.ids, Status.MIRROR_IMAGE, tried, res.attitude, res.kernel, mirrored.false_match
+        )
     return SceneResult(res.ids, res.status, tried, res.attitude, res.kernel, res.false_match)
 
 
-def _identify_once(database: PairDatabase, vectors, magnitudes, colours, mask,
-                   config: PyramidConfig) -> SceneResult:
+def _identify_once(
+    database: PairDatabase, vectors, magnitudes, colours, mask, config: PyramidConfig
+) -> SceneResult:
     vectors = np.asarray(vectors, dtype=np.float64)
     n_entries = len(vectors)
     magnitudes = np.asarray(magnitudes, dtype=np.float64)
@@ -406,10 +350,13 @@ def _identify_once(database: PairDatabase, vectors, magnitudes, colours, mask,
         c = np.asarray(colours, dtype=np.float64)
         c = (c[:, None] if c.ndim == 1 else c)[valid]
     if config.colour_tolerances is not None and (
-            len(config.colour_tolerances) > min(c.shape[1], database.colours.shape[1])):
-        raise ValueError(f"{len(config.colour_tolerances)} colour tolerances for "
-                         f"{c.shape[1]} observed and {database.colours.shape[1]} catalogue "
-                         "colour columns")
+        len(config.colour_tolerances) > min(c.shape[1], database.colours.shape[1])
+    ):
+        raise ValueError(
+            f"{len(config.colour_tolerances)} colour tolerances for "
+            f"{c.shape[1]} observed and {database.colours.shape[1]} catalogue "
+            "colour columns"
+        )
     ids = np.full(n_entries, -1, np.int64)
     nan_att = np.full((3, 3), np.nan)
     none = (-1, -1, -1, -1)
@@ -453,8 +400,9 @@ def _identify_once(database: PairDatabase, vectors, magnitudes, colours, mask,
         if config.mirror_test and not proper_match(v, database.vectors, local):
             saw_rejected = True
             continue  # step 8: the match as a whole is mirrored
-        prob = pyramid_false_match(local, n, r_conf >= 0, database.n_stars,
-                                   config.tolerance_arcsec, t + 1)
+        prob = pyramid_false_match(
+            local, n, r_conf >= 0, database.n_stars, config.tolerance_arcsec, t + 1
+        )
         if config.max_false_match is not None and not prob < config.max_false_match:
             saw_rejected = True
             continue  # step 8: not accepted, next kernel
@@ -483,8 +431,9 @@ def _withdraw_conflicts(local: np.ndarray, pyramid: tuple[int, ...]) -> None:
                 local[h] = -1
 
 
-def identify_reference(database: PairDatabase, scenes,
-                       config: PyramidConfig = PyramidConfig()) -> ReferenceResults:
+def identify_reference(
+    database: PairDatabase, scenes, config: PyramidConfig = PyramidConfig()
+) -> ReferenceResults:
     """``identify_scene`` on every scene of an ``observe.Scenes`` (or anything with vectors
     ``(B, n, 3)``, magnitudes ``(B, n)``, colours ``(B, n, k)`` and mask ``(B, n)``)."""
     vec = np.asarray(scenes.vectors, dtype=np.float64)
@@ -492,9 +441,14 @@ def identify_reference(database: PairDatabase, scenes,
     col = np.asarray(scenes.colours, dtype=np.float64)
     mask = np.asarray(scenes.mask, dtype=bool)
     b, n_max = mask.shape
-    out = ReferenceResults(np.full((b, n_max), -1, np.int64), np.zeros(b, np.int64),
-                           np.zeros(b, np.int64), np.full((b, 3, 3), np.nan),
-                           np.full((b, 4), -1, np.int64), np.ones(b))
+    out = ReferenceResults(
+        np.full((b, n_max), -1, np.int64),
+        np.zeros(b, np.int64),
+        np.zeros(b, np.int64),
+        np.full((b, 3, 3), np.nan),
+        np.full((b, 4), -1, np.int64),
+        np.ones(b),
+    )
     for s in range(b):
         res = identify_scene(database, vec[s], mag[s], col[s], mask[s], config)
         out.ids[s] = res.ids

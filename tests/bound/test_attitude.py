@@ -24,12 +24,14 @@ def test_matches_explicit_sum_and_inverse():
     ref = sum(fi * (np.eye(3) - np.outer(ri, ri)) for ri, fi in zip(r, f, strict=True))
     fm = np.asarray(bound.attitude_fisher(r, f))
     np.testing.assert_allclose(fm, ref, rtol=1e-12)
-    np.testing.assert_allclose(bound.theta_rms(fm), np.sqrt(np.trace(np.linalg.inv(ref))),
-                               rtol=1e-10)
+    np.testing.assert_allclose(
+        bound.theta_rms(fm), np.sqrt(np.trace(np.linalg.inv(ref))), rtol=1e-10
+    )
 
 
-@pytest.mark.parametrize("r", [np.array([[0, 0, 1.0]]), np.array([[0, 0, 1.0], [0, 0, -1.0]]),
-                               np.zeros((0, 3))])
+@pytest.mark.parametrize(
+    "r", [np.array([[0, 0, 1.0]]), np.array([[0, 0, 1.0], [0, 0, -1.0]]), np.zeros((0, 3))]
+)
 def test_degenerate_geometry_is_infinite(r):
     # one line of sight leaves rotation about it unobservable: θ = inf, not a garbage number
     assert np.isinf(float(bound.theta_rms(bound.attitude_fisher(r, np.ones(len(r))))))
@@ -38,8 +40,9 @@ def test_degenerate_geometry_is_infinite(r):
 def test_mask_and_g_constant():
     r, f = _random_unit(20), np.ones(20)
     mask = np.arange(20) < 10
-    np.testing.assert_allclose(bound.attitude_fisher(r, f, mask),
-                               bound.attitude_fisher(r[:10], f[:10]))
+    np.testing.assert_allclose(
+        bound.attitude_fisher(r, f, mask), bound.attitude_fisher(r[:10], f[:10])
+    )
     t, c = np.full(20, 6000.0), np.full(20, 1e-18)
     g = float(bound.g_constant(r, t, c))
     theta = float(bound.theta_rms(bound.attitude_fisher(r, bound.centroid_fisher(t, c, 0.2, 0.5))))

@@ -15,9 +15,16 @@ def _table(n, seed=0):
     bv = rng.uniform(-0.3, 2.0, n)
     mag[3], bv[5] = np.nan, np.nan  # two stars without photometry
     return StarTable(
-        catalog="test", ids=np.arange(n), ra=np.arctan2(v[:, 1], v[:, 0]), dec=np.arcsin(v[:, 2]),
-        epoch=2000.0, pm_ra=nan, pm_dec=nan, parallax=nan,
-        magnitudes={"V": mag}, colours={("B", "V"): bv},
+        catalog="test",
+        ids=np.arange(n),
+        ra=np.arctan2(v[:, 1], v[:, 0]),
+        dec=np.arcsin(v[:, 2]),
+        epoch=2000.0,
+        pm_ra=nan,
+        pm_dec=nan,
+        parallax=nan,
+        magnitudes={"V": mag},
+        colours={("B", "V"): bv},
     )
 
 
@@ -28,8 +35,9 @@ def test_star_parameters_follow_photometry():
     ok = np.flatnonzero(usable)
     ref_t = ph.temperature_from_colour(table.colour("B", "V")[ok], "B", "V")
     np.testing.assert_allclose(t[ok], ref_t, rtol=1e-12)
-    np.testing.assert_allclose(c[ok], ph.dilution_factor(table.magnitude("V")[ok], "V", ref_t),
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        c[ok], ph.dilution_factor(table.magnitude("V")[ok], "V", ref_t), rtol=1e-12
+    )
 
 
 def test_catalog_bound_equals_direct_sum():
@@ -38,8 +46,9 @@ def test_catalog_bound_equals_direct_sum():
     r = table.unit_vectors()[usable]
     f = bound.centroid_fisher(t[usable], c[usable], 0.05, 0.2)
     direct = float(bound.theta_rms(bound.attitude_fisher(r, f)))
-    np.testing.assert_allclose(bound.catalog_bound(table, diameter=0.05, exposure=0.2), direct,
-                               rtol=1e-10)
+    np.testing.assert_allclose(
+        bound.catalog_bound(table, diameter=0.05, exposure=0.2), direct, rtol=1e-10
+    )
     # the N brightest subset
     mag = table.magnitude("V")
     idx = np.argsort(np.where(usable, mag, np.inf))[:20]

@@ -25,8 +25,14 @@ def _random_rows(n: int, rng: np.random.Generator) -> list[str]:
     h = np.clip(j - rng.uniform(-0.2, 1.0, n), 5.0, 15.0)
     ks = np.clip(h - rng.uniform(-0.1, 0.4, n), 5.0, 15.0)
     return [
-        _psc(ra=f"{ra[i]:.6f}", decl=f"{dec[i]:+.6f}", j_m=f"{j[i]:.3f}", h_m=f"{h[i]:.3f}",
-             k_m=f"{ks[i]:.3f}", ph_qual="UAA" if i % 50 == 7 else "AAA")
+        _psc(
+            ra=f"{ra[i]:.6f}",
+            decl=f"{dec[i]:+.6f}",
+            j_m=f"{j[i]:.3f}",
+            h_m=f"{h[i]:.3f}",
+            k_m=f"{ks[i]:.3f}",
+            ph_qual="UAA" if i % 50 == 7 else "AAA",
+        )
         for i in range(n)
     ]
 
@@ -66,8 +72,14 @@ def test_distributed_equals_single_process(psc_files, single_process, scheduler)
 
 def test_distributed_bins_cut_and_no_partitions(psc_files):
     edges, cut = np.linspace(4.0, 16.0, 241), (0.01, 0.001)
-    got = accumulate_distributed(psc_files[:1], lambda p: iter_2mass([p]), MODEL, edges=edges,
-                                 photon_cut=cut, scheduler="synchronous")
+    got = accumulate_distributed(
+        psc_files[:1],
+        lambda p: iter_2mass([p]),
+        MODEL,
+        edges=edges,
+        photon_cut=cut,
+        scheduler="synchronous",
+    )
     ref = bound.accumulate(iter_2mass(psc_files[:1]), MODEL, bound.FisherAccumulator(edges, cut))
     assert got.photon_cut == cut and got.counts.sum() == ROWS - 6 and got.outside == 0
     assert 0 < got.counts_cut.sum() < got.counts.sum()  # the cut falls at J ≈ 8–10

@@ -57,8 +57,9 @@ def test_band_limited_information_is_a_fraction_and_matches_numeric():
     wl = np.linspace(float(band.wavelength[0]), float(band.wavelength[-1]), 200_001)
     q = np.asarray(band.photon_response(wl))
     e = c * np.asarray(ph.spectral_exitance(wl, t))
-    np.testing.assert_allclose(fb, float(bound.centroid_fisher_spectrum(wl, e, 1.0, 1.0, q)),
-                               rtol=1e-7)
+    np.testing.assert_allclose(
+        fb, float(bound.centroid_fisher_spectrum(wl, e, 1.0, 1.0, q)), rtol=1e-7
+    )
 
 
 def test_fisher_is_differentiable():

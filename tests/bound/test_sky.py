@@ -20,13 +20,16 @@ def test_fov_bound_matches_brute_force_selection():
     v /= np.linalg.norm(v, axis=1, keepdims=True)
     f = rng.uniform(1, 10, 5000)
     ra, dec, roll = np.array([0.1, 4.0, 1.0]), np.array([0.2, -1.0, 1.5]), np.array([0.0, 0.3, 1])
-    theta, count = bound.fov_bound(v, f, ra, dec, 15.0, roll, chunk=2)
+    theta, count = bound.fov_bound(v, f, (ra, dec), fov=np.deg2rad(15.0), roll=roll, chunk=2)
     frames = np.asarray(bound.boresight_frames(ra, dec, roll))
     tan_half = np.tan(np.deg2rad(7.5))
     for k in range(3):
         loc = v @ frames[k].T
-        inside = (loc[:, 2] > 0) & (np.abs(loc[:, 0]) <= tan_half * loc[:, 2]) & \
-            (np.abs(loc[:, 1]) <= tan_half * loc[:, 2])
+        inside = (
+            (loc[:, 2] > 0)
+            & (np.abs(loc[:, 0]) <= tan_half * loc[:, 2])
+            & (np.abs(loc[:, 1]) <= tan_half * loc[:, 2])
+        )
         assert count[k] == inside.sum()
         ref = float(bound.theta_rms(bound.attitude_fisher(v[inside], f[inside])))
         np.testing.assert_allclose(theta[k], ref, rtol=1e-10)
@@ -34,15 +37,31 @@ def test_fov_bound_matches_brute_force_selection():
 
 def test_empty_fov_is_infinite_and_nan_information_is_refused():
     v = np.array([[1.0, 0, 0], [0, 1.0, 0]])
-    theta, count = bound.fov_bound(v, np.ones(2), 0.0, -np.pi / 2, 5.0)
+    theta, count = bound.fov_bound(v, np.ones(2), (0.0, -np.pi / 2), fov=np.deg2rad(5.0))
     assert count[0] == 0 and np.isinf(theta[0])
     with pytest.raises(ValueError, match="non-finite"):
-        bound.fov_bound(v, np.array([1.0, np.nan]), 0.0, 0.0, 5.0)
+        bound.fov_bound(v, np.array([1.0, np.nan]), (0.0, 0.0), fov=np.deg2rad(5.0))
 
 
 def test_cli_bound_prints_theta_and_g(capsys):
-    assert main(["bound", "--diameter", "0.05", "--exposure", "0.2", "--catalog", "gaia",
-                 "--fov", "20", "--dec", "45"]) == 0
+    assert (
+        main(
+            [
+                "bound",
+                "--diameter",
+                "0.05",
+                "--exposure",
+                "0.2",
+                "--catalog",
+                "gaia",
+                "--fov",
+                "20",
+                "--dec",
+                "45",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "theta_rms,min" in out and "arcsec" in out and "G =" in out
     assert main(["bound", "--diameter", "0", "--exposure", "1"]) == 2

@@ -29,8 +29,9 @@ def test_out_of_range_colours_clamp_or_nan():
     t = ph.temperature_from_colour(jnp.array([-1.0, 5.0, jnp.nan]), "B", "V")
     np.testing.assert_allclose(t[:2], [30000.0, 2000.0], rtol=1e-10)
     assert np.isnan(t[2])
-    t = ph.temperature_from_colour(jnp.array([-1.0, 5.0, float(lo_hi[0]) + 0.01]), "B", "V",
-                                   clamp=False)
+    t = ph.temperature_from_colour(
+        jnp.array([-1.0, 5.0, float(lo_hi[0]) + 0.01]), "B", "V", clamp=False
+    )
     assert np.isnan(t[0]) and np.isnan(t[1]) and np.isfinite(t[2])
 
 
@@ -75,8 +76,9 @@ def test_ranking_orders_by_power_and_uses_sigma():
     assert [r.bands for r in ranks][0] == ("B", "I")
     assert all(a.merit >= b.merit for a, b in zip(ranks, ranks[1:], strict=False))
     # §3.6.6: b−g and g−r beat b−r only if measured with < half its noise.
-    noisy = ph.rank_colour_indices(("b", "g", "r"),
-                                   sigma={("b", "r"): 0.1, ("b", "g"): 0.04, ("g", "r"): 0.04})
+    noisy = ph.rank_colour_indices(
+        ("b", "g", "r"), sigma={("b", "r"): 0.1, ("b", "g"): 0.04, ("g", "r"): 0.04}
+    )
     assert noisy[0].bands != ("b", "r")
     with pytest.raises(ValueError, match="sigma"):
         ph.rank_colour_indices(("b", "g", "r"), sigma={("b", "r"): 0.1})

@@ -25,7 +25,10 @@ def test_blackbody_magnitudes_match_numpy_oracle(name, vega):
     band = ph.passband(name)
     got = np.asarray(ph.blackbody_magnitudes(TEMPERATURES, (name,)))[:, 0]
     ref = oracle.blackbody_magnitude(
-        band, TEMPERATURES, ph.vega_magnitude(name), np.asarray(vega.wavelength),
+        band,
+        TEMPERATURES,
+        ph.vega_magnitude(name),
+        np.asarray(vega.wavelength),
         np.asarray(vega.flux),
     )
     np.testing.assert_allclose(got, ref, atol=1e-5)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import photometry as ph
+from photometry.synthetic import check_temperature
 
 
 @pytest.mark.parametrize("t", [0.0, -5.0, np.nan, np.inf, [5000.0, 0.0], np.array([[1e4, -1]])])
@@ -19,6 +20,10 @@ def test_bad_temperature_is_a_value_error(t):
 
 def test_text_temperature_is_a_value_error():
     with pytest.raises(ValueError, match="must be a number"):
+        check_temperature("hot")
+    # through the public function: the same ValueError, or a TypeError from jaxtyping's
+    # annotation check when it is on (as in this test suite)
+    with pytest.raises((ValueError, TypeError)):
         ph.blackbody_magnitudes("hot", ("V",))
 
 

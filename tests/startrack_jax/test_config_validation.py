@@ -26,31 +26,66 @@ def _write(tmp_path: Path, text: str) -> Path:
     return p
 
 
-@pytest.mark.parametrize("text, match", [
-    (HEAD + '[expected]\nq = { value = 1.0, tol = 0.1, rel = "false" }\n', "rel must be true"),
-    (HEAD + '[expected]\nq = { value = 1.0, tol = 0.1, log = 1 }\n', "log must be true"),
-    (HEAD + '[expected]\nq = { value = "1.0", tol = 0.1 }\n', "value must be a finite"),
-    (HEAD + '[expected]\nq = { value = [1.0], tol = 0.1 }\n', "value must be a finite"),
-    (HEAD + '[expected]\nq = { value = nan, tol = 0.1 }\n', "value must be a finite"),
-    (HEAD + '[expected]\nq = { value = 1.0, tol = -0.1 }\n', "tol must be >= 0"),
-    (HEAD + '[expected]\nq = { value = 1.0, tol = true }\n', "tol must be a finite"),
-    (HEAD + '[expected]\nq = { value = 1.0, tol = 0.1, note = 3 }\n', "note must be a string"),
-    (HEAD + '[expected]\nq = { value = 1.0, tol = 0.1, rel = true, log = true }\n', "exclude"),
-    (HEAD + "seed = 1.9\n", "seed must be an integer"),
-    (HEAD + "seed = true\n", "seed must be an integer"),
-    (HEAD + "seed = -1\n", "seed must be an integer"),
-    (HEAD + 'seed = "1"\n', "seed must be an integer"),
-    (HEAD + "description = [1]\n", "description must be a string"),
-    (HEAD + "params = 3\n", "unknown \\[experiment\\] keys"),
-    ('params = 3\n' + HEAD, "\\[params\\] must be a table"),
-])
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        (
+            HEAD + '[expected]\nq = { value = 1.0, status = "agree", why = "w", tol = 0.1, '
+            'rel = "false" }\n',
+            "rel must be true",
+        ),
+        (
+            HEAD
+            + '[expected]\nq = { value = 1.0, status = "agree", why = "w", tol = 0.1, log = 1 }\n',
+            "log must be true",
+        ),
+        (
+            HEAD + '[expected]\nq = { value = "1.0", status = "agree", why = "w", tol = 0.1 }\n',
+            "value must be a finite",
+        ),
+        (
+            HEAD + '[expected]\nq = { value = [1.0], status = "agree", why = "w", tol = 0.1 }\n',
+            "value must be a finite",
+        ),
+        (
+            HEAD + '[expected]\nq = { value = nan, status = "agree", why = "w", tol = 0.1 }\n',
+            "value must be a finite",
+        ),
+        (
+            HEAD + '[expected]\nq = { value = 1.0, status = "agree", why = "w", tol = -0.1 }\n',
+            "tol must be >= 0",
+        ),
+        (
+            HEAD + '[expected]\nq = { value = 1.0, status = "agree", why = "w", tol = true }\n',
+            "tol must be a finite",
+        ),
+        (
+            HEAD
+            + '[expected]\nq = { value = 1.0, status = "agree", why = "w", tol = 0.1, note = 3 }\n',
+            "note must be a string",
+        ),
+        (
+            HEAD + '[expected]\nq = { value = 1.0, status = "agree", why = "w", tol = 0.1, '
+            "rel = true, log = true }\n",
+            "exclude",
+        ),
+        (HEAD + "seed = 1.9\n", "seed must be an integer"),
+        (HEAD + "seed = true\n", "seed must be an integer"),
+        (HEAD + "seed = -1\n", "seed must be an integer"),
+        (HEAD + 'seed = "1"\n', "seed must be an integer"),
+        (HEAD + "description = [1]\n", "description must be a string"),
+        (HEAD + "params = 3\n", "unknown \\[experiment\\] keys"),
+        ("params = 3\n" + HEAD, "\\[params\\] must be a table"),
+    ],
+)
 def test_no_coercion(tmp_path, text, match):
     with pytest.raises(ConfigError, match=match):
         load_config(_write(tmp_path, text))
 
 
-@pytest.mark.parametrize("name", ["../x", "/tmp/x", "a/b", "..", ".", ".hidden", "", "a\\b",
-                                  "x" * 200, "a b", "c:x"])
+@pytest.mark.parametrize(
+    "name", ["../x", "/tmp/x", "a/b", "..", ".", ".hidden", "", "a\\b", "x" * 200, "a b", "c:x"]
+)
 def test_name_must_be_a_plain_file_name(tmp_path, name):
     text = HEAD.replace('name = "x"', f"name = {json.dumps(name)}")
     with pytest.raises(ConfigError, match="plain file name"):
@@ -81,23 +116,38 @@ class _P:
             raise ValueError("n must be >= 0")
 
 
-@pytest.mark.parametrize("params, match", [
-    (dict(n=[1]), "must be int"), (dict(n=1.0), "must be int"), (dict(n=True), "must be int"),
-    (dict(x=[1.0]), "must be a number"), (dict(x=float("nan")), "finite"),
-    (dict(x=2**53 + 1), "no exact float"),
-    (dict(x=float("inf")), "finite"), (dict(flag="false"), "must be bool"),
-    (dict(flag=0), "must be bool"), (dict(pair=1.0), "must be a list"),
-    (dict(pair=[1.0]), "2 entries"), (dict(names="abc"), "must be a list"),
-    (dict(weights=[1]), "must be a table"), (dict(weights={"a": "b"}), "must be a number"),
-    (dict(n=-1), "n must be >= 0"),
-])
+@pytest.mark.parametrize(
+    "params, match",
+    [
+        (dict(n=[1]), "must be int"),
+        (dict(n=1.0), "must be int"),
+        (dict(n=True), "must be int"),
+        (dict(x=[1.0]), "must be a number"),
+        (dict(x=float("nan")), "finite"),
+        (dict(x=2**53 + 1), "no exact float"),
+        (dict(x=float("inf")), "finite"),
+        (dict(flag="false"), "must be bool"),
+        (dict(flag=0), "must be bool"),
+        (dict(pair=1.0), "must be a list"),
+        (dict(pair=[1.0]), "2 entries"),
+        (dict(names="abc"), "must be a list"),
+        (dict(weights=[1]), "must be a table"),
+        (dict(weights={"a": "b"}), "must be a number"),
+        (dict(n=-1), "n must be >= 0"),
+    ],
+)
 def test_parse_params_refuses(params, match):
     with pytest.raises(ConfigError, match=match):
         parse_params(_P, params, "cfg")
 
 
-_SCALARS = st.one_of(st.integers(), st.floats(), st.booleans(), st.text(max_size=3),
-                     st.lists(st.integers(), max_size=2))
+_SCALARS = st.one_of(
+    st.integers(),
+    st.floats(),
+    st.booleans(),
+    st.text(max_size=3),
+    st.lists(st.integers(), max_size=2),
+)
 
 
 @settings(max_examples=200, deadline=None)
@@ -142,7 +192,11 @@ def test_quick_overridden_params_are_still_checked(tmp_path, fake):
 
 
 def test_unknown_expected_quantity_is_reported(tmp_path, fake, capsys):
-    p = _write(tmp_path, HEAD + '[expected]\n"quantity tow" = { value = 2.0, tol = 0.1 }\n')
+    p = _write(
+        tmp_path,
+        HEAD
+        + '[expected]\n"quantity tow" = { value = 2.0, status = "agree", why = "w", tol = 0.1 }\n',
+    )
     assert main(["run", str(p), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "'quantity tow' is not a quantity" in err and "did you mean 'quantity two'" in err
@@ -151,7 +205,9 @@ def test_unknown_expected_quantity_is_reported(tmp_path, fake, capsys):
 
 
 def test_known_expected_quantity_exits_0(tmp_path, fake, capsys):
-    p = _write(tmp_path, HEAD + '[expected]\nq = { value = 1.0, tol = 0.1 }\n')
+    p = _write(
+        tmp_path, HEAD + '[expected]\nq = { value = 1.0, status = "agree", why = "w", tol = 0.1 }\n'
+    )
     assert main(["run", str(p), "--out", str(tmp_path / "out")]) == 0
 
 
@@ -177,10 +233,14 @@ def test_checkpoint_dir_symlink_out_is_refused(tmp_path):
         place_outputs(_P(checkpoint_dir="link/x"), out, "cfg")
 
 
-@settings(max_examples=100, deadline=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(st.lists(st.sampled_from(["a", "b", "..", ".", "/", "c", "//"]), min_size=1, max_size=6)
-       .map("".join))
+@settings(
+    max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    st.lists(st.sampled_from(["a", "b", "..", ".", "/", "c", "//"]), min_size=1, max_size=6).map(
+        "".join
+    )
+)
 def test_place_outputs_never_escapes(tmp_path, rel):
     out = tmp_path / "out"
     try:

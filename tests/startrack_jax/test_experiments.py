@@ -1,6 +1,10 @@
-"""Every experiment config runs in --quick mode; config parsing refuses bad files."""
+"""Every experiment config runs in --quick mode and every ``agree`` thesis value agrees within
+the tolerance quick mode's N allows (a perturbed thesis value is flagged); config parsing
+refuses bad files."""
 
+import dataclasses
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -8,6 +12,7 @@ import pytest
 
 from startrack_jax.cli import main, run_experiment
 from startrack_jax.config import load_config, parse_params
+from startrack_jax.results import RunResult, comparison_rows
 
 EXPERIMENTS = sorted((Path(__file__).parents[2] / "experiments").glob("*.toml"))
 
@@ -29,6 +34,34 @@ def test_experiment_runs_quick(path, tmp_path, capsys):
     assert list((tmp_path / config.name).glob("*.png"))
     header = next(line for line in capsys.readouterr().out.splitlines() if "|" in line)
     assert [c.strip() for c in header.split("|")][:3] == ["quantity", "thesis", "ours"]
+    rows = {r["quantity"]: r for r in out["rows"]}
+    failing = [
+        (q, r["thesis"], r["ours"], r["tolerance"])
+        for q, r in rows.items()
+        if r["status"] == "fails"
+    ]
+    assert not failing  # every `agree` value within its (quick-mode, statistical) tolerance
+    # the comparison is not vacuous: each agree entry, its thesis value moved well outside the
+    # tolerance, is flagged (the run is reused, not repeated)
+    result = RunResult(payload["quantities"])
+    for e in config.expected:
+        if e.status != "agree":
+            continue
+        moved = dataclasses.replace(config, expected=(_perturbed(e, rows[e.quantity]),))
+        assert comparison_rows(moved, result)[0]["status"] == "fails", e.quantity
+
+
+def _perturbed(e, row):
+    """``e`` with its thesis value 10 tolerances away from ours."""
+    ours = row["ours"]
+    if e.binomial:
+        n = row["n"]
+        step = 10 * math.sqrt(max(ours * (1 - ours), 1 / n) / n)
+        return dataclasses.replace(e, value=ours + step if ours + step <= 1 else ours - step)
+    if e.log:
+        return dataclasses.replace(e, value=ours * 10 ** (10 * e.tol + 1))
+    width = e.tol * abs(e.value) if e.rel else e.tol
+    return dataclasses.replace(e, value=ours + 10 * width + 1e-9 + (abs(ours) if e.rel else 0))
 
 
 def _write(tmp_path, text):
@@ -42,9 +75,36 @@ def _write(tmp_path, text):
     [
         ("[params]\na = 1\n", "missing \\[experiment\\]"),
         ('[experiment]\nname = "x"\nkind = "k"\n', "reproduces"),
-        ('[experiment]\nname="x"\nkind="k"\nreproduces="r"\n[quick]\nn = 1\n',
-         "not in \\[params\\]"),
+        (
+            '[experiment]\nname="x"\nkind="k"\nreproduces="r"\n[quick]\nn = 1\n',
+            "not in \\[params\\]",
+        ),
         ('[experiment]\nname="x"\nkind="k"\nreproduces="r"\n[expected]\nq = 1\n', "value = "),
+        (
+            '[experiment]\nname="x"\nkind="k"\nreproduces="r"\n[expected]\n'
+            'q = { value = 1, status = "agree" }\n',
+            "needs a tolerance",
+        ),
+        (
+            '[experiment]\nname="x"\nkind="k"\nreproduces="r"\n[expected]\n'
+            'q = { value = 1, status = "agree", tol = 0.1 }\n',
+            "justification",
+        ),
+        (
+            '[experiment]\nname="x"\nkind="k"\nreproduces="r"\n[expected]\n'
+            'q = { value = 1, status = "differs" }\n',
+            "needs a reason",
+        ),
+        (
+            '[experiment]\nname="x"\nkind="k"\nreproduces="r"\n[expected]\n'
+            'q = { value = 1, status = "close enough" }\n',
+            "status must be",
+        ),
+        (
+            '[experiment]\nname="x"\nkind="k"\nreproduces="r"\n[expected]\n'
+            'q = { value = 2, status = "agree", binomial = "n" }\n',
+            "rate in \\[0, 1\\]",
+        ),
         ('[experiment]\nname="x"\nkind="k"\nreproduces="r"\n[extra]\n', "unknown tables"),
         ("[experiment\n", "invalid TOML"),
     ],

@@ -9,7 +9,7 @@ import jax
 import numpy as np
 
 from startrack_jax import observe as ob
-from startrack_jax.montecarlo import thesis_setup
+from startrack_jax.presets import thesis_setup
 from startrack_jax.starid import PyramidConfig, identify
 from startrack_jax.starid import pyramid as pyr
 

@@ -22,7 +22,10 @@ import numpy as np
 import pytest
 
 from startrack_jax import montecarlo as mc
-from startrack_jax.starid.reference import PyramidConfig, Status, identify_reference
+from startrack_jax import presets
+from startrack_jax.presets import thesis_setup
+from startrack_jax.starid.config import PyramidConfig, Status
+from startrack_jax.starid.reference import identify_reference
 
 SEED = 20170727
 
@@ -30,7 +33,7 @@ SEED = 20170727
 @pytest.fixture(scope="module")
 def setup():
     # Table 5.5's identifier (15 kernels, mirror test for all triads): fast and thesis-like
-    return mc.thesis_setup("position", PyramidConfig(max_kernels=15))
+    return thesis_setup("position", PyramidConfig(max_kernels=15))
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +67,7 @@ def test_thesis_id_map_points_at_the_same_stars(setup):
     colours = np.asarray(index.colours)[:-1]
     np.testing.assert_array_equal(np.nan_to_num(db.colours[mapped[inside]]), colours[inside])
     # by identifier, against the catalogues rebuilt here; and by identity, not by position
-    merged = mc._merged_hipparcos2(0.05)
+    merged = presets._merged_hipparcos2(0.05)
     observed = merged.select(np.flatnonzero(merged.magnitude("V") <= 7.0))
     assert len(id_map) == len(observed)
     ok = id_map >= 0
@@ -79,7 +82,8 @@ def test_thesis_id_map_points_at_the_same_stars(setup):
 def test_true_identities_of_simulated_scenes(setup):
     # noise-free star identities: the mapped truth of every real star in the database names a
     # catalogue star at the observed direction (rotated by the true attitude), within 0.1°
-    vec, _, _, mask, rows, att, _ = mc.simulate_range(setup, jax.random.PRNGKey(3), 0, 40)
+    scenes, truth = mc.simulate_range(setup, jax.random.PRNGKey(3), 0, 40)
+    vec, mask, rows, att = scenes.vectors, scenes.mask, truth.ids, truth.attitudes
     truth = np.where(rows >= 0, setup.id_map[np.maximum(rows, 0)], -1)
     b, n = np.nonzero(mask & (truth >= 0))
     cat = setup.database.vectors[truth[b, n]]
@@ -92,9 +96,10 @@ def test_true_identities_of_simulated_scenes(setup):
 
 
 def _manual_counts(setup, n, seed, identifier=identify_reference):
-    """Per-scene loop, independent of ``mc.score``."""
-    vec, mag, col, mask, rows, att, trunc = mc.simulate_range(setup, jax.random.PRNGKey(seed),
-                                                              0, n)
+    """Per-scene loop, independent of ``scoring.score``."""
+    scenes, truth = mc.simulate_range(setup, jax.random.PRNGKey(seed), 0, n)
+    vec, mag, col, mask = scenes.vectors, scenes.magnitudes, scenes.colours, scenes.mask
+    rows, att, trunc = truth.ids, truth.attitudes, truth.truncated
     res = identifier(setup.database, SimpleNamespace(vectors=vec, magnitudes=mag, colours=col,
                                                      mask=mask), setup.pyramid)
     c = dict.fromkeys(["truncated", "overflow", "ident", "gt1", "gt30", "ok", "stars", "got",
@@ -231,7 +236,8 @@ def test_truncated_and_overflowed_scenes_are_counted_apart(setup):
     small = dataclasses.replace(setup, observation=dataclasses.replace(setup.observation,
                                                                        n_max=12))
     r = mc.run_monte_carlo(small, 100, SEED, chunk=100, progress=False)
-    _, _, _, mask, _, _, trunc = mc.simulate_range(small, jax.random.PRNGKey(SEED), 0, 100)
+    scenes, truth = mc.simulate_range(small, jax.random.PRNGKey(SEED), 0, 100)
+    mask, trunc = scenes.mask, truth.truncated
     assert 10 < trunc.sum() < 90
     assert r.counts["truncated"] == trunc.sum() and r.counts["scored"] == 100 - trunc.sum()
     assert r.counts["stars_observed"] == mask[~trunc].sum()
@@ -263,8 +269,9 @@ def _start_run(out: Path, log: Path) -> subprocess.Popen:
     script = textwrap.dedent(f"""
         import time
         from startrack_jax import montecarlo as mc
-        from startrack_jax.starid.reference import PyramidConfig
-        setup = mc.thesis_setup("position", PyramidConfig(max_kernels=15))
+        from startrack_jax.starid.config import PyramidConfig
+        from startrack_jax.presets import thesis_setup
+        setup = thesis_setup("position", PyramidConfig(max_kernels=15))
         write = mc.write_chunk
         def paced(path, payload):
             write(path, payload)

@@ -10,6 +10,7 @@ import pytest
 
 from startrack_jax import montecarlo as mc
 from startrack_jax.montecarlo_dask import client_for
+from startrack_jax.presets import thesis_setup
 from startrack_jax.starid import PyramidConfig
 
 pytest.importorskip("distributed")
@@ -18,7 +19,7 @@ pytest.importorskip("distributed")
 @pytest.fixture(scope="module")
 def setup():
     # the Table 5.9 configuration (magnitude order, v03 with every filter)
-    return mc.thesis_setup("magnitude", PyramidConfig.v03())
+    return thesis_setup("magnitude", PyramidConfig.v03())
 
 
 def test_two_workers_equal_one_process(setup, tmp_path):

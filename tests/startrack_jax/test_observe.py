@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from startrack_jax import observe as ob
+from startrack_jax.attitude import attitude_error, random_rotations
 from startrack_jax.catalog import load_hipparcos2
-from startrack_jax.geometry import attitude_error, random_rotations
 
 from .observe_oracle import simulate_reference
 

@@ -14,14 +14,15 @@ import pytest
 from scipy import stats
 
 from startrack_jax import observe as ob
-from startrack_jax.montecarlo import thesis_setup
+from startrack_jax.presets import thesis_setup
 from startrack_jax.starid import PyramidConfig, Status, identify, identify_reference
 from startrack_jax.starid import pyramid as pyr
 
 from .test_starid_pyramid import assert_same
 
-CONFIG = dataclasses.replace(PyramidConfig.v03(), colour_tolerances=None,
-                             max_false_match=1e-3, mirror_test=True)
+CONFIG = dataclasses.replace(
+    PyramidConfig.v03(), colour_tolerances=None, max_false_match=1e-3, mirror_test=True
+)
 
 
 @pytest.fixture(scope="module")
@@ -40,8 +41,9 @@ def _random_points(n_scenes: int, n: int, seed: int) -> ob.Scenes:
 
 
 def _mirrored(scenes: ob.Scenes) -> ob.Scenes:
-    return ob.Scenes(scenes.vectors * np.array([-1.0, 1.0, 1.0]), scenes.magnitudes,
-                     scenes.colours, scenes.mask)
+    return ob.Scenes(
+        scenes.vectors * np.array([-1.0, 1.0, 1.0]), scenes.magnitudes, scenes.colours, scenes.mask
+    )
 
 
 def test_batched_equals_reference(setup):
@@ -50,8 +52,9 @@ def test_batched_equals_reference(setup):
         out = identify(setup.database, scenes, CONFIG)
         ref = identify_reference(setup.database, scenes, CONFIG)
         assert_same(ref, out)
-        np.testing.assert_allclose(pyr.as_numpy(out)["false_match"], ref.false_match,
-                                   rtol=1e-9, atol=1e-300)
+        np.testing.assert_allclose(
+            pyr.as_numpy(out)["false_match"], ref.false_match, rtol=1e-9, atol=1e-300
+        )
 
 
 def test_mirror_image_exactly_where_the_true_sky_is_identified(setup):
@@ -61,8 +64,9 @@ def test_mirror_image_exactly_where_the_true_sky_is_identified(setup):
     # the mirror pass of a mirrored scene is the true scene: MIRROR_IMAGE exactly where the
     # true sky is identified, unless the mirrored scene itself is identified ...
     own = mirror["status"] == Status.IDENTIFIED
-    np.testing.assert_array_equal((mirror["status"] == Status.MIRROR_IMAGE)[~own],
-                                  (true["status"] == Status.IDENTIFIED)[~own])
+    np.testing.assert_array_equal(
+        (mirror["status"] == Status.MIRROR_IMAGE)[~own], (true["status"] == Status.IDENTIFIED)[~own]
+    )
     # ... which happens only for a star pattern that is its own mirror image to within δθ:
     # most of the catalogue stars it finds are those of the true sky
     for s in np.flatnonzero(own):
@@ -73,8 +77,11 @@ def test_mirror_image_exactly_where_the_true_sky_is_identified(setup):
 
 def test_false_match_probability_formula(setup):
     sc, _ = ob.simulate(setup.index, setup.observation, jax.random.PRNGKey(7), 50)
-    out = pyr.as_numpy(identify(setup.database, sc, dataclasses.replace(
-        CONFIG, max_false_match=None, mirror_test=False)))
+    out = pyr.as_numpy(
+        identify(
+            setup.database, sc, dataclasses.replace(CONFIG, max_false_match=None, mirror_test=False)
+        )
+    )
     from startrack_jax.starid.acceptance import chance_identification_probability
 
     p = chance_identification_probability(setup.database.n_stars, CONFIG.tolerance_arcsec)

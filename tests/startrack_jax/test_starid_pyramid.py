@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 
 from startrack_jax import observe as ob
 from startrack_jax.catalog import load_hipparcos2, merge_close_stars
-from startrack_jax.montecarlo import thesis_setup
+from startrack_jax.presets import thesis_setup
 from startrack_jax.starid import (
     PyramidConfig,
     Status,
@@ -28,17 +28,24 @@ from startrack_jax.starid import (
     worst_case_failure_count_sum,
 )
 from startrack_jax.starid import pyramid as pyr
-from startrack_jax.starid.reference import ARCSEC
+from startrack_jax.starid import pyramid_steps as steps
+from startrack_jax.starid.config import ARCSEC
+from startrack_jax.starid.device_database import band_capacity, device_kvector_window
 
 
 def assert_same(ref, out, where=""):
     """Per-scene equality of the two identifiers' outputs."""
     got = pyr.as_numpy(out)
-    bad = np.flatnonzero((ref.status != got["status"]) | np.any(ref.ids != got["ids"], axis=1)
-                         | (ref.n_kernels != got["n_kernels"])
-                         | np.any(ref.kernels != got["kernels"], axis=1))
-    assert len(bad) == 0, (f"{where}: {len(bad)} scenes differ, e.g. {bad[:5]}: status "
-                           f"{ref.status[bad[:5]]} vs {got['status'][bad[:5]]}")
+    bad = np.flatnonzero(
+        (ref.status != got["status"])
+        | np.any(ref.ids != got["ids"], axis=1)
+        | (ref.n_kernels != got["n_kernels"])
+        | np.any(ref.kernels != got["kernels"], axis=1)
+    )
+    assert len(bad) == 0, (
+        f"{where}: {len(bad)} scenes differ, e.g. {bad[:5]}: status "
+        f"{ref.status[bad[:5]]} vs {got['status'][bad[:5]]}"
+    )
     ok = ref.status == Status.IDENTIFIED
     assert np.all(np.isnan(got["attitudes"][~ok]))
     # two SVD implementations of the same 3×3 problem: agreement to rounding
@@ -69,10 +76,11 @@ def test_kernel_counter_follows_kernel_sequence():
             want = kernel_sequence(kind, n)
 
             def step(state, _, n=n, kind=kind):
-                return pyr._next_kernel(state, jnp.int32(n), kind == "EPS"), jnp.stack(
-                    pyr._kernel_stars(state))
+                return steps.next_kernel(state, jnp.int32(n), kind == "EPS"), jnp.stack(
+                    steps.kernel_stars(state)
+                )
 
-            _, got = jax.lax.scan(step, pyr._first_kernel(), None, length=len(want))
+            _, got = jax.lax.scan(step, steps.first_kernel(), None, length=len(want))
             np.testing.assert_array_equal(np.asarray(got), want, err_msg=f"{kind} n={n}")
 
 
@@ -83,7 +91,7 @@ def test_device_kvector_window_equals_numpy(magnitude_setup):
     lo = rng.uniform(0.80, 1.0, 500)
     hi = lo + rng.uniform(-1e-4, 3e-3, 500)  # some empty (lo > hi)
     want = kvector_window(db.kvector, lo, hi)
-    got = pyr.device_kvector_window(dd, jnp.asarray(lo), jnp.asarray(hi))
+    got = device_kvector_window(dd, jnp.asarray(lo), jnp.asarray(hi))
     for w, g in zip(want, got, strict=True):
         np.testing.assert_array_equal(np.asarray(g), w)
 
@@ -98,7 +106,7 @@ def test_neighbour_table_covers_every_band(magnitude_setup):
     rng = np.random.default_rng(4)
     stars = rng.integers(0, db.n_stars, 300)
     obs = rng.uniform(math.radians(db.min_sep_deg), math.radians(db.max_sep_deg), 300)
-    first, count = pyr._neighbours(dd, jnp.asarray(stars), jnp.asarray(obs), True)
+    first, count = steps.neighbours(dd, jnp.asarray(stars), jnp.asarray(obs), True)
     first, count = np.asarray(first), np.asarray(count)
     assert count.max() <= dd.capacity
     delta = 170 * ARCSEC
@@ -106,9 +114,9 @@ def test_neighbour_table_covers_every_band(magnitude_setup):
     for s, t, f, c in zip(stars, obs, first, count, strict=True):
         near = (np.abs(theta - t) <= delta) & ((pairs[:, 0] == s) | (pairs[:, 1] == s))
         want = set(np.where(pairs[near, 0] == s, pairs[near, 1], pairs[near, 0]).tolist())
-        assert want <= set(nbr[f:f + c].tolist())
+        assert want <= set(nbr[f : f + c].tolist())
     # the capacity is the table's own maximum: a band somewhere reaches it
-    assert dd.capacity == pyr.band_capacity(db, 170.0) >= 2
+    assert dd.capacity == band_capacity(db, 170.0) >= 2
 
 
 # --------------------------------------------------------------------------- equivalence
@@ -132,8 +140,10 @@ def test_identical_in_raster_order_v01_behaviour(position_setup):
     # (limited to 300 kernels so that the reference's no-match scenes stay cheap)
     setup = position_setup
     scenes, _ = _scenes(setup, 3000, 22)
-    for cfg in (dataclasses.replace(PyramidConfig.v01(), max_kernels=300),
-                PyramidConfig(max_kernels=15, mirror_check_all_triads=True)):
+    for cfg in (
+        dataclasses.replace(PyramidConfig.v01(), max_kernels=300),
+        PyramidConfig(max_kernels=15, mirror_check_all_triads=True),
+    ):
         ref = identify_reference(setup.database, scenes, cfg)
         assert_same(ref, identify(setup.database, scenes, cfg), repr(cfg))
 
@@ -141,10 +151,16 @@ def test_identical_in_raster_order_v01_behaviour(position_setup):
 def test_identical_with_ps_kernels_and_many_spikes(magnitude_setup):
     # PS kernels, no kernel limit, magnitude filter, 10 brightest of which ~3 are spikes
     setup = magnitude_setup
-    scenes, _ = _scenes(setup, 2000, 23, n_brightest=10,
-                        false_stars=ob.FalseStars(rate=3.0, magnitude_range=(1.0, 4.5)))
-    cfg = PyramidConfig(kernel_kind="PS", max_kernels=None, magnitude_tolerance=0.9,
-                        mirror_check_all_triads=False)
+    scenes, _ = _scenes(
+        setup,
+        2000,
+        23,
+        n_brightest=10,
+        false_stars=ob.FalseStars(rate=3.0, magnitude_range=(1.0, 4.5)),
+    )
+    cfg = PyramidConfig(
+        kernel_kind="PS", max_kernels=None, magnitude_tolerance=0.9, mirror_check_all_triads=False
+    )
     ref = identify_reference(setup.database, scenes, cfg)
     assert_same(ref, identify(setup.database, scenes, cfg), "PS")
     assert np.any(ref.status == Status.NO_MATCH) and np.any(ref.status == Status.IDENTIFIED)
@@ -173,8 +189,12 @@ def _near_collinear_triads(db, count, rng):
             tri = db.vectors[[a, b, c]]
             t = abs(np.linalg.det(tri))
             cos = [tri[0] @ tri[1], tri[0] @ tri[2], tri[1] @ tri[2]]
-            ok = all(math.cos(math.radians(db.max_sep_deg)) <= x
-                     <= math.cos(math.radians(db.min_sep_deg)) for x in cos)
+            ok = all(
+                math.cos(math.radians(db.max_sep_deg))
+                <= x
+                <= math.cos(math.radians(db.min_sep_deg))
+                for x in cos
+            )
             if ok and t < 2e-4:
                 out.append((a, b, c))
         if len(out) >= count:
@@ -202,11 +222,14 @@ def test_identical_on_edge_cases(magnitude_setup):
         row_m[0, :k] = m
         row_k = np.zeros((1, n_max), bool)
         row_k[0, :k] = True if keep is None else keep
-        vec, mag, mask = (np.concatenate([vec, row_v]), np.concatenate([mag, row_m]),
-                          np.concatenate([mask, row_k]))
+        vec, mag, mask = (
+            np.concatenate([vec, row_v]),
+            np.concatenate([mag, row_m]),
+            np.concatenate([mask, row_k]),
+        )
 
     for k in range(3):  # 0, 1, 2 stars
-        add(_rotate(db.vectors[:max(k, 1)], rng)[:k], db.magnitudes[:k])
+        add(_rotate(db.vectors[: max(k, 1)], rng)[:k], db.magnitudes[:k])
     triads = _near_collinear_triads(db, 25, rng)
     assert len(triads) >= 10
     for a, b, c in triads:
@@ -239,8 +262,12 @@ def test_noise_free_scenes_are_never_misidentified(magnitude_setup):
     # observation catalogue = identification catalogue, no centroid or magnitude noise, no
     # false stars: every identified star must be the true one
     db = magnitude_setup.database
-    cfg = ob.ObservationConfig(resolution=128, m_offset=0.0, n_max=64,
-                               curves=ob.plain_curves(sigma_px=0.0, magnitude_limit=5.0))
+    cfg = ob.ObservationConfig(
+        resolution=128,
+        m_offset=0.0,
+        n_max=64,
+        curves=ob.plain_curves(sigma_px=0.0, magnitude_limit=5.0),
+    )
     merged = merge_close_stars(load_hipparcos2(), 0.05)[0]
     table = merged.select(np.flatnonzero(merged.magnitude("V") <= 5.0))  # the database's rows
     np.testing.assert_array_equal(table.ids, db.ids)

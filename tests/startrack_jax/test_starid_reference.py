@@ -11,18 +11,12 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from startrack_jax import observe as ob
-from startrack_jax.attitude import estimate_attitude
+from startrack_jax.attitude import attitude_error, estimate_attitude
 from startrack_jax.catalog import WorkingCatalog, load_hipparcos2, merge_close_stars
-from startrack_jax.geometry import attitude_error
+from startrack_jax.starid.config import ARCSEC, PyramidConfig, Status
 from startrack_jax.starid.kvector import build_kvector, kvector_query, kvector_window
 from startrack_jax.starid.pairs import build_database, fov_diagonal_deg
-from startrack_jax.starid.reference import (
-    ARCSEC,
-    PyramidConfig,
-    Status,
-    identify_reference,
-    identify_scene,
-)
+from startrack_jax.starid.reference import identify_reference, identify_scene
 
 FOV = 25.457  # §5.4.2
 
@@ -106,11 +100,15 @@ def _sphere(n, rng):
 def _working(vectors, magnitudes=None, colours=None):
     n = len(vectors)
     return WorkingCatalog(
-        catalog="test", epoch=2000.0, ids=np.arange(n, dtype=np.int64) + 1,
-        vectors=np.asarray(vectors, float), band="V",
+        catalog="test",
+        epoch=2000.0,
+        ids=np.arange(n, dtype=np.int64) + 1,
+        vectors=np.asarray(vectors, float),
+        band="V",
         magnitudes=np.full(n, 4.0) if magnitudes is None else np.asarray(magnitudes, float),
         colour_bands=(("B", "V"),),
-        colours=np.zeros((n, 1)) if colours is None else np.asarray(colours, float).reshape(n, 1))
+        colours=np.zeros((n, 1)) if colours is None else np.asarray(colours, float).reshape(n, 1),
+    )
 
 
 def test_database_equals_brute_force_on_a_small_catalogue():
@@ -130,8 +128,9 @@ def test_database_equals_brute_force_on_a_small_catalogue():
     assert db.pairs.ndim == 1 and len(db.pairs) == 2 * db.n_pairs  # interleaved (§5.3.3)
     np.testing.assert_array_equal(db.pairs[0::2], pairs[:, 0])
     assert np.all(pairs[:, 0] < pairs[:, 1]) and np.all(np.diff(db.cosines) >= 0)
-    np.testing.assert_allclose(db.cosines, np.sum(cat.vectors[pairs[:, 0]]
-                                                  * cat.vectors[pairs[:, 1]], 1), atol=1e-15)
+    np.testing.assert_allclose(
+        db.cosines, np.sum(cat.vectors[pairs[:, 0]] * cat.vectors[pairs[:, 1]], 1), atol=1e-15
+    )
     assert db.kvector.size == round(1.5 * db.n_pairs)
     # other min_sep and size ratio
     db2 = build_database(cat, FOV, min_sep_deg=5.0, size_ratio=0.5)
@@ -208,8 +207,9 @@ def test_too_few_stars_and_false_stars(database):
     res = identify_scene(database, _fov_vectors(2, rng), np.full(2, 3.0))
     assert res.status == Status.TOO_FEW_STARS and res.n_kernels == 0
     assert np.all(res.ids == -1) and np.all(np.isnan(res.attitude))
-    padded = identify_scene(database, _fov_vectors(5, rng), np.full(5, 3.0),
-                            mask=[True, False, False, True, False])
+    padded = identify_scene(
+        database, _fov_vectors(5, rng), np.full(5, 3.0), mask=[True, False, False, True, False]
+    )
     assert padded.status == Status.TOO_FEW_STARS
     for _ in range(20):  # four spikes: never identified
         res = identify_scene(database, _fov_vectors(4, rng), np.full(4, 3.0))
@@ -227,13 +227,22 @@ def _synthetic_scene(seed=0):
     distinct congruent copy, placed 90° apart; the observed scene is P in the tracker frame."""
     rng = np.random.default_rng(seed)
     pattern = _fov_vectors(4, rng, half=6.0)
-    axes = [Rotation.identity(), Rotation.from_euler("y", 90, degrees=True),
-            Rotation.from_euler("x", 90, degrees=True), Rotation.from_euler("y", -90, degrees=True)]
+    axes = [
+        Rotation.identity(),
+        Rotation.from_euler("y", 90, degrees=True),
+        Rotation.from_euler("x", 90, degrees=True),
+        Rotation.from_euler("y", -90, degrees=True),
+    ]
     mirror = pattern * np.array([-1.0, 1.0, 1.0])
-    blocks = [axes[0].apply(pattern), axes[1].apply(pattern), axes[2].apply(mirror),
-              axes[3].apply(pattern)]
-    mags = np.concatenate([[2.0, 3.0, 4.0, 2.5], [2.0, 3.0, 4.0, 2.5], [2.0, 3.0, 4.0, 2.5],
-                           [4.5, 1.0, 2.0, 4.8]])
+    blocks = [
+        axes[0].apply(pattern),
+        axes[1].apply(pattern),
+        axes[2].apply(mirror),
+        axes[3].apply(pattern),
+    ]
+    mags = np.concatenate(
+        [[2.0, 3.0, 4.0, 2.5], [2.0, 3.0, 4.0, 2.5], [2.0, 3.0, 4.0, 2.5], [4.5, 1.0, 2.0, 4.8]]
+    )
     return pattern, np.vstack(blocks), mags
 
 
@@ -270,15 +279,21 @@ def test_mirror_ambiguity_and_magnitude_filter():
     # colours: same pattern, colour-distinct copy
     cols = np.where(np.arange(len(keep)) >= 8, 1.5, 0.2)
     db4 = build_database(_working(vectors[keep], np.full(len(keep), 3.0), cols), FOV)
-    res = identify_scene(db4, pattern, np.full(4, 3.0), np.full((4, 1), 0.2),
-                         config=PyramidConfig(colour_tolerances=(0.9,)))
+    res = identify_scene(
+        db4,
+        pattern,
+        np.full(4, 3.0),
+        np.full((4, 1), 0.2),
+        config=PyramidConfig(colour_tolerances=(0.9,)),
+    )
     assert res.status == Status.IDENTIFIED and list(res.ids) == [0, 1, 2, 3]
 
 
 @pytest.fixture(scope="module")
 def clean_scenes(table5):
-    cfg = ob.ObservationConfig(m_offset=0.0, curves=ob.plain_curves(sigma_px=0.0,
-                                                                     magnitude_limit=5.0))
+    cfg = ob.ObservationConfig(
+        m_offset=0.0, curves=ob.plain_curves(sigma_px=0.0, magnitude_limit=5.0)
+    )
     index = ob.build_sky_index(table5, cfg)  # Truth.ids index table5 = the database's rows
     return ob.simulate(index, cfg, jax.random.PRNGKey(11), 240)
 

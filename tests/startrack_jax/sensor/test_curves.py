@@ -10,6 +10,7 @@ from scipy import integrate
 from scipy.special import ndtr
 
 from startrack_jax import observe as ob
+from startrack_jax.presets import named_curves
 from startrack_jax.sensor import curves as cv
 
 
@@ -71,10 +72,10 @@ def test_b_ref_matches_quadrature():
 
 
 def test_named_curves_and_bad_settings():
-    a = ob.named_curves("analytic")
+    a = named_curves("analytic")
     assert float(a.at(jnp.asarray(4.886))[0]) == pytest.approx(0.5, abs=1e-3)
     with pytest.raises(ValueError, match="curve source"):
-        ob.named_curves("bogus")
+        named_curves("bogus")
     with pytest.raises(ValueError, match="frame"):
         cv.CurveSimulation(frame=20)
     with pytest.raises(ValueError, match="magx_max"):

@@ -14,14 +14,12 @@ import scipy.ndimage as ndi
 from scipy import stats
 from scipy.special import erf
 
-from startrack_jax.sensor.processing import (
-    estimate_background,
-    extract_stars,
+from startrack_jax.sensor.centroids import (
     pixelated_centroid_crb,
     pixelated_centroid_fisher,
-    sample_positions,
     window_centroid,
 )
+from startrack_jax.sensor.processing import estimate_background, extract_stars, sample_positions
 
 from .synthetic_frames import pixel_gaussian, spots, star_frame
 

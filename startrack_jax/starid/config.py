@@ -1,0 +1,92 @@
+"""The identifier's switches and outcomes, shared by the reference Pyramid (``reference.py``,
+whose module docstring states the rules) and the batched one (``pyramid.py``)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+ARCSEC = math.pi / (180 * 3600)
+# |triple product| below which a triad counts as collinear (no handedness). A real triad at
+# ≥ 1° separations with 1″ of centroid noise has |b_i·(b_j × b_k)| ≳ 1e-9; rounding gives 1e-16.
+COLLINEAR = 1e-12
+
+
+class Status(IntEnum):
+    """Outcome of identifying one scene (module docstring for the precise rules)."""
+
+    IDENTIFIED = 0
+    NO_MATCH = 1
+    AMBIGUOUS = 2
+    TOO_FEW_STARS = 3
+    GAVE_UP = 4
+    OVERFLOW = 5  # batched identifier only: a fixed capacity was exceeded
+    REJECTED = 6  # a pyramid was confirmed, but no false-match probability below the threshold
+    MIRROR_IMAGE = 7  # not identified, but its mirror image is (flipped readout, a mirror)
+
+
+@dataclass(frozen=True)
+class PyramidConfig:
+    """Every switch of the identifier (thesis §5.3–5.4; defaults: mfPyramid v03 core).
+
+    Attributes:
+        tolerance_arcsec: δθ, the pair-length tolerance [″] (§5.4.2: 170).
+        kernel_kind: "PS" (original) or "EPS" (§5.3.2; mfPyramid v01+).
+        max_kernels: kernels tried before giving up (§5.3.5; v02+: 15); None: unlimited.
+        mirror_check_all_triads: mirror test for every candidate triangle (v03, §5.3.4);
+            False: the v01/original behaviour (step 4 of the module docstring).
+        magnitude_tolerance: open-interval magnitude filter [mag] (§5.3.6; thesis 0.9); None: off.
+        colour_tolerances: one tolerance [mag] or None per colour column (§5.3.7; thesis 0.9,
+            0.9 for B−V, V−I); None: no colour filter.
+        min_sep_deg: smallest usable separation [deg] of an observed pair; None: the
+            database's (0.03 × FOV diagonal by default).
+    """
+
+    tolerance_arcsec: float = 170.0
+    kernel_kind: str = "EPS"
+    max_kernels: int | None = 15
+    mirror_check_all_triads: bool = True
+    magnitude_tolerance: float | None = None
+    colour_tolerances: tuple[float | None, ...] | None = None
+    min_sep_deg: float | None = None
+    max_false_match: float | None = None
+    mirror_test: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.tolerance_arcsec > 0:
+            raise ValueError("tolerance_arcsec must be positive")
+        if self.kernel_kind not in ("PS", "EPS"):
+            raise ValueError(f"kernel_kind must be 'PS' or 'EPS', not {self.kernel_kind!r}")
+        if self.max_kernels is not None and self.max_kernels < 1:
+            raise ValueError("max_kernels must be None or >= 1")
+        if self.magnitude_tolerance is not None and not self.magnitude_tolerance > 0:
+            raise ValueError("magnitude_tolerance must be None or positive")
+        if self.max_false_match is not None and not 0 < self.max_false_match <= 1:
+            raise ValueError(
+                f"max_false_match must be None or in (0, 1], got {self.max_false_match!r}"
+            )
+        if self.colour_tolerances is not None:
+            object.__setattr__(self, "colour_tolerances", tuple(self.colour_tolerances))
+            if any(t is not None and not t > 0 for t in self.colour_tolerances):
+                raise ValueError("colour tolerances must be None or positive")
+
+    @classmethod
+    def v01(cls) -> PyramidConfig:
+        """mfPyramid v01 (§5.4.4): EPS, no kernel limit, mirror test skipped for a unique
+        triangle when n ≥ 4, no filters."""
+        return cls(max_kernels=None, mirror_check_all_triads=False)
+
+    @classmethod
+    def v03(cls) -> PyramidConfig:
+        """mfPyramid v03 with every feature on (Table 5.9): 15 kernels, mirror test for all
+        triads, magnitude and B−V, V−I filters at ±0.9."""
+        return cls(
+            max_kernels=15,
+            mirror_check_all_triads=True,
+            magnitude_tolerance=0.9,
+            colour_tolerances=(0.9, 0.9),
+        )
+
+
+__all__ = ["ARCSEC", "COLLINEAR", "PyramidConfig", "Status"]

@@ -1,0 +1,413 @@
+"""Tracking mode: identify a scene from a prior attitude instead of from scratch.
+
+A star tracker that has identified one frame knows the next frame's attitude to within what the
+platform turned in between (gyros, or the last rate); searching pair lists again (lost in
+space, ``pyramid.py``) throws that away. ``track`` uses it:
+
+1. **Predict.** Each valid observed star b (tracker frame) is carried to the catalogue frame by
+   the prior, r = Aᵀ b (A: rows = tracker axes in the catalogue frame, as ``observe.Truth``).
+   A prior wrong by a rotation of angle e moves every r by at most e.
+2. **Associate** (three passes, windows w₁ > w₂ > w₃). Pass 1 uses w₁ = e + k σ (σ: the
+   per-axis centroid noise [rad], k = ``k_sigma``); w₃ = k σ; w₂ = √(w₁ w₃). In each pass an
+   observed star is associated with the catalogue star nearest its predicted direction if that
+   star is the only one within the window (and passes the magnitude filter, §5.3.6); two or
+   more within the window leave it unassociated. The candidates come from a cube-map cell table
+   (``sky_cells``): every catalogue star within the cell's radius + ``max_window`` of its
+   centre, so one lookup per star finds all candidates.
+3. **Refine.** After each pass the attitude is refined to Wahba's solution over the
+   associated stars (equal weights) by Gauss–Newton steps from the current one (2, 2, 4;
+   proper rotation by construction; ``_refined``); the next pass predicts from it. A pass with
+   fewer than 2 associations keeps the previous attitude.
+4. **Verify** (``false_match``): if the prior were wrong, an observed star would fall within
+   w₁ of some catalogue star by chance with p = 1 − exp(−ρ π w₁²), ρ the catalogue density
+   [sr⁻¹] around the prior's boresight (the cell table's cone count); the false-match
+   probability is P(X ≥ k), X ~ Binomial(n, p), for the k stars associated in the last pass of
+   the n valid ones (one hypothesis: T = 1). Using w₁, the widest window, makes P an upper
+   bound for the later passes' chance matches.
+5. **Accept**: k ≥ ``min_matches`` and P ≤ ``max_false_match`` → ``Status.IDENTIFIED`` with the
+   last pass's ids and attitude. Otherwise ``REJECTED`` (k ≥ ``min_matches`` but P too large),
+   ``NO_MATCH`` (fewer associations) or ``TOO_FEW_STARS`` (n < ``min_matches``); ids −1 and a
+   NaN attitude.
+
+Valid entries follow ``reference.py``: mask True and a finite vector (and, with the magnitude
+filter, a finite magnitude); anything else is treated as masked and never read. A non-finite
+prior attitude or prior error makes the scene ``NO_MATCH`` (defined, never a NaN attitude with
+``IDENTIFIED``); ``track`` refuses prior matrices that are not rotations and windows beyond
+the table's ``max_window``.
+
+``track(..., fallback=(database, pyramid_config))`` runs the lost-in-space identifier on the
+scenes the prior failed (its result then says ``lost_in_space``), so a tracker that lost lock
+reacquires in the same call.
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+from jaxtyping import Array, Bool, Float, Int
+from scipy.spatial import cKDTree
+
+from ..sky_cells import cell_of, cube_cells
+from .config import ARCSEC, PyramidConfig, Status
+from .device_database import DeviceDatabase
+from .false_match import false_match_probability
+from .pairs import PairDatabase
+from .pyramid import identify
+
+
+class TrackingDatabase(eqx.Module):
+    """The identification catalogue indexed for association (module docstring, step 2).
+
+    Attributes:
+        vectors: catalogue unit vectors, ``(N + 1, 3)``; the last row is a zero-vector dummy
+            (padding: its cosine with any direction is 0, never inside a window < 90°).
+        magnitudes: ``(N + 1,)`` (NaN: unknown; the dummy's is NaN).
+        cell_stars: ``(6 grid², K)`` int32 rows of the stars within a cell's radius +
+            ``max_window`` of its centre, padded with N.
+        cell_density: ``(6 grid²,)`` catalogue stars per steradian within ``density_radius``
+            of the cell's centre.
+        max_window: [rad] the widest association window the table serves.
+        grid: cube-map cells per face edge; static.
+    """
+
+    vectors: Float[Array, "N1 3"]
+    magnitudes: Float[Array, " N1"]
+    cell_stars: Int[Array, "C K"]
+    cell_density: Float[Array, " C"]
+    max_window: Float[Array, ""]
+    grid: int = eqx.field(static=True)
+
+
+def prepare_tracking(
+    database: PairDatabase, max_window_deg: float = 2.0, density_radius_deg: float | None = None
+) -> TrackingDatabase:
+    """Index ``database``'s catalogue for ``track`` (ids are rows of ``database``, as
+    ``identify``'s).
+
+    Args:
+        database: ``build_database(...)``.
+        max_window_deg: the widest pass-1 window e + k σ that ``track`` will be asked for [deg].
+        density_radius_deg: cone radius over which the local density ρ is counted [deg];
+            default half the FOV diagonal (``database.max_sep_deg / 2``).
+
+    Raises:
+        ValueError: a window outside (0, 20]° or a density radius outside (0, 90]°.
+    """
+    if not 0 < max_window_deg <= 20:
+        raise ValueError(f"max_window_deg must be in (0, 20], got {max_window_deg!r}")
+    radius = database.max_sep_deg / 2 if density_radius_deg is None else density_radius_deg
+    if not 0 < radius <= 90:
+        raise ValueError(f"density_radius_deg must be in (0, 90], got {radius!r}")
+    window = math.radians(max_window_deg)
+    # cells about as wide as the window: ~ (1 + 2)² window areas of candidates per lookup
+    grid = int(min(256, max(4, math.ceil(math.pi / 2 / (2 * window)))))
+    centres, cell_radius = cube_cells(grid)
+    vec = np.asarray(database.vectors, np.float64)
+    n = len(vec)
+
+    def chord(angle: float) -> float:
+        return 2 * math.sin(min(angle, math.pi) / 2)
+
+    tree = cKDTree(vec) if n else None
+    lists = [
+        tree.query_ball_point(c, chord(r + window + 1e-9)) if n else []
+        for c, r in zip(centres, cell_radius, strict=True)
+    ]
+    width = max(1, max(len(x) for x in lists))
+    cells = np.full((len(lists), width), n, np.int32)
+    for i, x in enumerate(lists):
+        cells[i, : len(x)] = np.sort(x)
+    r = math.radians(radius)
+    counts = (
+        tree.query_ball_point(centres, chord(r), return_length=True) if n else np.zeros(len(lists))
+    )
+    density = np.asarray(counts, np.float64) / (2 * math.pi * (1 - math.cos(r)))
+    return TrackingDatabase(
+        vectors=jnp.asarray(np.vstack([vec, np.zeros((1, 3))])),
+        magnitudes=jnp.asarray(np.append(np.asarray(database.magnitudes, np.float64), np.nan)),
+        cell_stars=jnp.asarray(cells),
+        cell_density=jnp.asarray(np.maximum(density, 1.0 / (4 * math.pi))),
+        max_window=jnp.asarray(window),
+        grid=grid,
+    )
+
+
+class TrackingConfig(eqx.Module):
+    """Tracking switches; the numbers are traced (a sweep over them compiles once).
+
+    Attributes:
+        centroid_sigma_arcsec: per-axis centroid noise σ of the observed directions [″].
+        k_sigma: windows in units of σ (module docstring, step 2; 5: a true star falls outside
+            a 5σ radius with probability exp(−12.5) ≈ 4e-6 for Gaussian noise per axis).
+        max_false_match: acceptance threshold on the false-match probability (step 5).
+        min_matches: associations needed for an answer (≥ 2 fix an attitude; default 3).
+        max_stars: the first valid entries of a scene that are associated (list order:
+            brightest first when the list is sorted by magnitude); the others get id −1.
+        magnitude_tolerance: open-interval magnitude filter [mag] (§5.3.6); None: off (static).
+    """
+
+    centroid_sigma_arcsec: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=60.0)
+    k_sigma: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=5.0)
+    max_false_match: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=1e-6)
+    min_matches: int = eqx.field(static=True, default=3)
+    max_stars: int = eqx.field(static=True, default=16)
+    magnitude_tolerance: float | None = eqx.field(static=True, default=None)
+
+    def __check_init__(self) -> None:
+        for name in ("centroid_sigma_arcsec", "k_sigma", "max_false_match"):
+            value = getattr(self, name)
+            if isinstance(value, jax.core.Tracer):
+                continue
+            if value.shape != () or not np.isfinite(value) or not value > 0:
+                raise ValueError(f"TrackingConfig.{name} must be a positive number, got {value}")
+            if name == "max_false_match" and not value <= 1:
+                raise ValueError(f"TrackingConfig.max_false_match must be in (0, 1], got {value}")
+        if self.max_stars < self.min_matches:
+            raise ValueError("TrackingConfig.max_stars must be >= min_matches")
+        if self.min_matches < 2:
+            raise ValueError(f"TrackingConfig.min_matches must be >= 2, got {self.min_matches}")
+        if self.magnitude_tolerance is not None and not self.magnitude_tolerance > 0:
+            raise ValueError("TrackingConfig.magnitude_tolerance must be None or positive")
+
+
+class Track(eqx.Module):
+    """``track`` output for B scenes of n entries.
+
+    Attributes:
+        ids: catalogue row of every entry, −1 = not identified (and masked), ``(B, n)`` int32.
+        status: ``Status`` values, ``(B,)`` int32.
+        attitudes: ``(B, 3, 3)``, rows = tracker axes in the catalogue frame; NaN unless
+            identified.
+        false_match: the answer's false-match probability (step 4), ``(B,)``; 1 where no star
+            was associated. From the lost-in-space identifier where it answered.
+        n_matched: stars associated in the last pass, ``(B,)`` (lost in space: stars
+            identified).
+        lost_in_space: True where the answer comes from the fallback identifier, ``(B,)``.
+    """
+
+    ids: Int[Array, "B n"]
+    status: Int[Array, " B"]
+    attitudes: Float[Array, "B 3 3"]
+    false_match: Float[Array, " B"]
+    n_matched: Int[Array, " B"]
+    lost_in_space: Bool[Array, " B"]
+
+
+def _associate(tdb: TrackingDatabase, config: TrackingConfig, b, m, valid, attitude, window):
+    """One pass (module docstring, step 2): ids ``(n,)`` (−1: none) of the unique catalogue star
+    within ``window`` [rad] of each predicted direction."""
+    r = b @ attitude  # r_i = Aᵀ b_i, (n, 3)
+    cand = tdb.cell_stars[jax.vmap(lambda x: cell_of(x, tdb.grid))(r)]  # (n, K)
+    cos = jnp.einsum("nkj,nj->nk", tdb.vectors[cand], r)
+    inside = cos >= jnp.cos(window)
+    if config.magnitude_tolerance is not None:
+        inside &= ~(jnp.abs(m[:, None] - tdb.magnitudes[cand]) >= config.magnitude_tolerance)
+    inside &= valid[:, None]
+    unique = jnp.sum(inside, axis=1) == 1
+    nearest = jnp.take_along_axis(cand, jnp.argmax(jnp.where(inside, cos, -2.0), 1)[:, None], 1)
+    return jnp.where(unique, nearest[:, 0], -1)
+
+
+def _refined(tdb: TrackingDatabase, b, ids, attitude, steps: int):
+    """``steps`` Gauss–Newton steps of Wahba's problem from ``attitude`` over the associated
+    stars (``attitude`` if fewer than 2): with p = A r, min Σ |b − R(φ) p|² linearised in the
+    small rotation φ gives H φ = Σ p × b, H = Σ (I − p pᵀ) (positive definite for two
+    non-parallel stars); A ← R(φ) A by Rodrigues' formula, so A stays a proper rotation. The
+    error to the optimum shrinks per step by about max(|φ|, residual [rad]) (Gauss–Newton on a
+    small-residual problem), so a few steps reach the SVD solution to rounding."""
+    w = (ids >= 0).astype(jnp.float64)
+    r = tdb.vectors[jnp.maximum(ids, 0)]
+
+    def step(a):
+        p = r @ a.T
+        h = jnp.sum(w) * jnp.eye(3) - jnp.einsum("n,ni,nj->ij", w, p, p)
+        g = jnp.einsum("n,ni->i", w, jnp.cross(p, b))
+        phi = _solve3(h, g)
+        return _rotation(phi) @ a
+
+    fitted = attitude
+    for _ in range(steps):
+        fitted = step(fitted)
+    return jnp.where((jnp.sum(w) >= 2) & jnp.all(jnp.isfinite(fitted)), fitted, attitude)
+
+
+def _solve3(h, g):
+    """h⁻¹ g for a symmetric 3 × 3 h by its adjugate (no LAPACK call; NaN if singular)."""
+    adj = jnp.stack([jnp.cross(h[1], h[2]), jnp.cross(h[2], h[0]), jnp.cross(h[0], h[1])])
+    det = jnp.dot(h[0], adj[0])
+    return adj @ g / det
+
+
+def _rotation(phi):
+    """Rodrigues: the rotation matrix of rotation vector φ [rad] (R p = p + φ × p + …)."""
+    theta = jnp.sqrt(jnp.sum(phi * phi))
+    k = jnp.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
+    small = theta < 1e-8
+    t = jnp.where(small, 1.0, theta)
+    s = jnp.where(small, 1.0 - theta**2 / 6, jnp.sin(t) / t)
+    c = jnp.where(small, 0.5 - theta**2 / 24, (1 - jnp.cos(t)) / t**2)
+    return jnp.eye(3) + s * k + c * (k @ k)
+
+
+def _track_scene(tdb: TrackingDatabase, config: TrackingConfig, v, m, mask, prior, error):
+    """One scene → (ids (n_max,), status, attitude (3, 3), false-match probability, k)."""
+    n_max = mask.shape[0]
+    valid = mask & jnp.all(jnp.isfinite(v), axis=-1)
+    if config.magnitude_tolerance is not None:
+        valid &= jnp.isfinite(m)
+    # the first ``max_stars`` valid entries, in list order (``compact_scene``'s compaction)
+    n_valid = jnp.sum(valid, dtype=jnp.int32)
+    slot = jnp.where(valid, jnp.cumsum(valid) - 1, n_valid + jnp.cumsum(~valid) - 1)
+    order = jnp.zeros(n_max, jnp.int32).at[slot].set(jnp.arange(n_max, dtype=jnp.int32))
+    use = order[: min(config.max_stars, n_max)]
+    valid = valid[use]
+    b = jnp.where(valid[:, None], v[use], 0.0)
+    m = jnp.where(valid, m[use], 0.0)
+    n = jnp.sum(valid)
+    usable = jnp.all(jnp.isfinite(prior)) & jnp.isfinite(error) & (error >= 0)
+    a0 = jnp.where(usable, prior, jnp.eye(3))
+    tight = config.k_sigma * config.centroid_sigma_arcsec * ARCSEC
+    wide = jnp.where(usable, error, 0.0) + tight
+    att, ids = a0, jnp.full(use.shape[0], -1, jnp.int32)
+    for window, steps in ((wide, 2), (jnp.sqrt(wide * tight), 2), (tight, 4)):
+        ids = _associate(tdb, config, b, m, valid, att, window)
+        att = _refined(tdb, b, ids, att, steps)
+    k = jnp.sum(ids >= 0)
+    boresight_cell = cell_of(a0[2], tdb.grid)
+    prob = false_match_probability(k, n, tdb.cell_density[boresight_cell], wide, n_max=use.shape[0])
+    prob = jnp.where(k > 0, prob, 1.0)
+    enough = k >= config.min_matches
+    accepted = usable & enough & (prob <= config.max_false_match)
+    status = jnp.where(
+        accepted,
+        Status.IDENTIFIED,
+        jnp.where(
+            n < config.min_matches,
+            Status.TOO_FEW_STARS,
+            jnp.where(usable & enough, Status.REJECTED, Status.NO_MATCH),
+        ),
+    )
+    all_ids = jnp.full(n_max, -1, jnp.int32).at[use].set(jnp.where(accepted, ids, -1))
+    return (
+        all_ids,
+        status.astype(jnp.int32),
+        jnp.where(accepted, att, jnp.nan),
+        jnp.where(usable, prob, 1.0),
+        k.astype(jnp.int32),
+    )
+
+
+@jax.jit
+def _track_batch(tdb: TrackingDatabase, config: TrackingConfig, v, m, mask, prior, error):
+    ids, status, att, prob, k = lax.map(
+        lambda x: _track_scene(tdb, config, *x), (v, m, mask, prior, error), batch_size=256
+    )
+    return Track(ids, status, att, prob, k, jnp.zeros(status.shape, bool))
+
+
+def _checked_priors(prior_attitudes, prior_error_deg, b: int, max_window: float, tight: float):
+    prior = np.asarray(prior_attitudes, np.float64)
+    if prior.shape == (3, 3):
+        prior = np.broadcast_to(prior, (b, 3, 3))
+    if prior.shape != (b, 3, 3):
+        raise ValueError(f"prior_attitudes must be (3, 3) or ({b}, 3, 3), got {prior.shape}")
+    err = np.broadcast_to(np.asarray(prior_error_deg, np.float64), (b,))
+    finite = np.all(np.isfinite(prior), axis=(1, 2))
+    eye = np.einsum("bij,bkj->bik", prior[finite], prior[finite])
+    if finite.any() and (
+        np.max(np.abs(eye - np.eye(3))) > 1e-6 or np.min(np.linalg.det(prior[finite])) < 0
+    ):
+        raise ValueError("prior_attitudes must be rotation matrices (orthonormal, det +1)")
+    if np.any(err[np.isfinite(err)] < 0):
+        raise ValueError("prior_error_deg must be >= 0")
+    widest = np.max(np.radians(err[np.isfinite(err)]), initial=0.0) + tight
+    if widest > max_window:
+        raise ValueError(
+            f"prior error + k σ = {math.degrees(widest):.3g}° exceeds the table's max_window "
+            f"{math.degrees(max_window):.3g}° (prepare_tracking(max_window_deg=...))"
+        )
+    return jnp.asarray(prior), jnp.asarray(np.radians(err))
+
+
+def track(
+    tracking_database: TrackingDatabase,
+    scenes,
+    prior_attitudes,
+    prior_error_deg,
+    config: TrackingConfig = TrackingConfig(),
+    *,
+    fallback: tuple[PairDatabase | DeviceDatabase, PyramidConfig] | None = None,
+) -> Track:
+    """Identify B scenes from prior attitudes (module docstring); batched, jit-compiled.
+
+    Args:
+        tracking_database: ``prepare_tracking(database)``.
+        scenes: ``observe.Scenes`` or anything with vectors ``(B, n, 3)`` (tracker frame),
+            magnitudes ``(B, n)`` and mask ``(B, n)``.
+        prior_attitudes: ``(B, 3, 3)`` or one ``(3, 3)`` for all; rows = tracker axes in the
+            catalogue frame. NaN rows: no prior (the scene is ``NO_MATCH``, or goes to the
+            fallback).
+        prior_error_deg: bound on each prior's rotation error [deg], scalar or ``(B,)``.
+        config: ``TrackingConfig``.
+        fallback: (database, pyramid config) of the lost-in-space identifier run on the scenes
+            not identified from their prior; None: no fallback.
+
+    Raises:
+        ValueError: shapes that disagree, priors that are not rotations, a negative prior
+            error, or a window wider than the table's ``max_window``.
+    """
+    v = jnp.asarray(scenes.vectors, jnp.float64)
+    mask = jnp.asarray(scenes.mask, bool)
+    m = jnp.asarray(scenes.magnitudes, jnp.float64)
+    if v.ndim != 3 or v.shape != mask.shape + (3,) or m.shape != mask.shape:
+        raise ValueError(f"vectors {v.shape}, magnitudes {m.shape} and mask {mask.shape} disagree")
+    b = mask.shape[0]
+    tight = float(config.k_sigma * config.centroid_sigma_arcsec) * ARCSEC
+    prior, err = _checked_priors(
+        prior_attitudes, prior_error_deg, b, float(tracking_database.max_window), tight
+    )
+    out = _track_batch(tracking_database, config, v, m, mask, prior, err)
+    return out if fallback is None else reacquire(out, scenes, *fallback)
+
+
+def reacquire(
+    result: Track, scenes, database: PairDatabase | DeviceDatabase, pyramid: PyramidConfig
+) -> Track:
+    """``result`` with the scenes it did not identify run through the lost-in-space identifier
+    (``identify(database, ·, pyramid)``); those get ``lost_in_space`` True, its ids, status,
+    attitude and false-match probability, and ``n_matched`` = stars it identified."""
+    lost = np.flatnonzero(np.asarray(result.status) != Status.IDENTIFIED)
+    if lost.size == 0:
+        return result
+    colours = getattr(scenes, "colours", None)
+    sub = _SubScenes(
+        jnp.asarray(scenes.vectors, jnp.float64)[lost],
+        jnp.asarray(scenes.magnitudes, jnp.float64)[lost],
+        jnp.asarray(scenes.mask, bool)[lost],
+        None if colours is None else jnp.asarray(colours)[lost],
+    )
+    lis = identify(database, sub, pyramid)
+    k = jnp.sum(lis.ids >= 0, axis=1).astype(jnp.int32)
+    return Track(
+        result.ids.at[lost].set(lis.ids),
+        result.status.at[lost].set(lis.status),
+        result.attitudes.at[lost].set(lis.attitudes),
+        result.false_match.at[lost].set(lis.false_match),
+        result.n_matched.at[lost].set(k),
+        result.lost_in_space.at[lost].set(True),
+    )
+
+
+class _SubScenes(eqx.Module):
+    vectors: Array
+    magnitudes: Array
+    mask: Array
+    colours: Array | None
+
+
+__all__ = ["Track", "TrackingConfig", "TrackingDatabase", "prepare_tracking", "reacquire", "track"]

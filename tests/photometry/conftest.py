@@ -1,0 +1,3 @@
+from tests.photometry.typecheck import install
+
+install()
