@@ -361,7 +361,11 @@ def _bound(args: argparse.Namespace) -> int:
         where = "ideal spherical tracker (4π sr)"
     else:
         th, n = bound.fov_bound(
-            r, f, np.deg2rad(args.ra), np.deg2rad(args.dec), args.fov, np.deg2rad(args.roll)
+            r,
+            f,
+            (np.deg2rad(args.ra), np.deg2rad(args.dec)),
+            fov=np.deg2rad(args.fov),
+            roll=np.deg2rad(args.roll),
         )
         theta, where = (
             float(th[0]),

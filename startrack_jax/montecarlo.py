@@ -57,6 +57,7 @@ from .checkpoints import plan as _plan
 from .errors import UsageError
 from .montecarlo_dask import chunk_results
 from .scoring import Score, score
+from .scoring import identification_rows as identification_rows  # re-exported
 from .starid.config import PyramidConfig, Status
 from .starid.pairs import PairDatabase
 from .starid.pyramid import identify
@@ -104,25 +105,6 @@ _STATUS_KEYS = {
     Status.REJECTED: "status_rejected",
     Status.MIRROR_IMAGE: "status_mirror_image",
 }
-
-
-def identification_rows(observation_ids, identification_ids) -> np.ndarray:
-    """Row of the identification catalogue holding each observation-catalogue row's star (by
-    catalogue identifier, e.g. HIP number), −1 where the star is not in it.
-
-    Raises:
-        ValueError: if the identification catalogue repeats an identifier.
-    """
-    obs = np.asarray(observation_ids, dtype=np.int64)
-    ident = np.asarray(identification_ids, dtype=np.int64)
-    order = np.argsort(ident, kind="stable")
-    ids_sorted = ident[order]
-    if np.any(ids_sorted[1:] == ids_sorted[:-1]):
-        raise ValueError("identification catalogue identifiers must be unique")
-    if len(ident) == 0:
-        return np.full(len(obs), -1, np.int64)
-    pos = np.minimum(np.searchsorted(ids_sorted, obs), len(ident) - 1)
-    return np.where(ids_sorted[pos] == obs, order[pos], -1).astype(np.int64)
 
 
 @dataclass(frozen=True)

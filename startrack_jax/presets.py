@@ -17,8 +17,9 @@ import numpy as np
 
 from . import observe as ob
 from .catalog import StarTable, load_hipparcos2, merge_close_stars
-from .montecarlo import MonteCarloSetup, identification_rows
+from .montecarlo import MonteCarloSetup
 from .observation_curves import ObservationCurves, default_curves
+from .scoring import identification_rows
 from .sensor.curves import default_image_curves
 from .starid.config import PyramidConfig
 from .starid.pairs import build_database

@@ -26,8 +26,6 @@ APPLICATION = (
     "startrack_jax.presets",
 )
 
-# Being split right now (issue 14, item 1); the lead empties this list when they are.
-OVER_LENGTH_FOR_NOW = {"startrack_jax/starid/pyramid.py", "startrack_jax/starid/reference.py"}
 # bound's catalogue glue and argument checks import startrack_jax's catalogue table and its
 # UsageError (the starting design allowed ``startrack_jax.catalog <- bound``). Until those move
 # to a floor below bound, these are the only startrack_jax modules bound may import.
@@ -130,8 +128,6 @@ def test_no_import_circles():
 def test_module_length(module):
     rel = MODULES[module].relative_to(ROOT).as_posix()
     n = len(MODULES[module].read_text().splitlines())
-    if rel in OVER_LENGTH_FOR_NOW and n > MAX_LINES:
-        pytest.skip(f"{rel}: {n} lines, being split")
     assert n <= MAX_LINES, f"{rel} has {n} lines (at most {MAX_LINES})"
 
 

@@ -12,9 +12,9 @@ from .prepare import merge_close_stars as merge_close_stars
 from .prepare import prepare_catalog as prepare_catalog
 from .prepare import propagate_proper_motion as propagate_proper_motion
 from .prepare import read_catalog as read_catalog
-from .prepare import star_count_fit as star_count_fit
-from .prepare import table_3_1 as table_3_1
 from .registry import catalog_chunks as catalog_chunks
+from .star_counts import star_count_fit as star_count_fit
+from .star_counts import table_3_1 as table_3_1
 from .storage import WorkingCatalog as WorkingCatalog
 from .storage import read_storage_catalog as read_storage_catalog
 from .storage import working_catalog as working_catalog

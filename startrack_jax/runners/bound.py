@@ -32,8 +32,10 @@ class CentroidBoundTable:
 
 def run_centroid_bound_table(p: CentroidBoundTable, seed: int) -> RunResult:
     q, rows = {}, []
-    for b1, b2, band, ci_key, mag_key, label in (("B", "V", "V", "B_V", "m_V", "B-V"),
-                                                 ("H", "Ks", "H", "H_Ks", "m_H", "H-Ks")):
+    for b1, b2, band, ci_key, mag_key, label in (
+        ("B", "V", "V", "B_V", "m_V", "B-V"),
+        ("H", "Ks", "H", "H_Ks", "m_H", "H-Ks"),
+    ):
         ci = jnp.array([getattr(s, ci_key) for s in p.stars])
         t = ph.temperature_from_colour(ci, b1, b2, p.t_min, p.t_max)
         c = ph.dilution_factor(jnp.array([getattr(s, mag_key) for s in p.stars]), band, t)
@@ -48,8 +50,12 @@ def run_centroid_bound_table(p: CentroidBoundTable, seed: int) -> RunResult:
     fig, ax = plt.subplots(figsize=(6, 4))
     for label in ("B-V", "H-Ks"):
         sel = [r for r in rows if r["colour"] == label]
-        ax.plot([r["star"] for r in sel], [r["sigma_rad"] for r in sel], "o-",
-                label=f"σ_min,BB from {label}")
+        ax.plot(
+            [r["star"] for r in sel],
+            [r["sigma_rad"] for r in sel],
+            "o-",
+            label=f"σ_min,BB from {label}",
+        )
     for star, _ in p.spectra:
         ax.plot([star], [q[f"sigma_num {star} [rad]"]], "k*", ms=10)
     ax.set(yscale="log", ylabel="σ_min [rad] (D = 1 m, t = 1 s)")
@@ -101,10 +107,12 @@ def run_information_curves(p: InformationCurves, seed: int) -> RunResult:
         if c.catalog not in ("hip2", "gaia") and not c.path:
             q[f"{c.label}: skipped (no path to {c.catalog} files)"] = float("nan")
             continue
-        model = bound.StarModel(c.magnitude, tuple(c.colour) or None, p.t_min, p.t_max,
-                                c.fixed_temperature)
-        acc = bound.accumulate(catalog_chunks(c.catalog, c.path or None), model,
-                               bound.FisherAccumulator(edges, cut))
+        model = bound.StarModel(
+            c.magnitude, tuple(c.colour) or None, p.t_min, p.t_max, c.fixed_temperature
+        )
+        acc = bound.accumulate(
+            catalog_chunks(c.catalog, c.path or None), model, bound.FisherAccumulator(edges, cut)
+        )
         mag, n, info = acc.curve()
         results[c.label] = (acc, mag, n, info, model)
         q[f"{c.label} N stars"] = float(n[-1])
@@ -123,25 +131,45 @@ def run_information_curves(p: InformationCurves, seed: int) -> RunResult:
     b, log_a = np.polyfit(mag[sel], np.log10(n[sel]), 1)
     n_cut = float(10 ** (log_a + b * m_cut))
     lower = 10 ** (intercept + slope * np.log10(min(p.n_target, n_cut)))
-    q.update({
-        f"extrapolation slope d log(1/trP) / d log N ({p.extrapolate})": slope,
-        "extrapolated 1/tr(P) at n_target, all stars (upper curve) [rad^-2]": float(upper),
-        "magnitude where iota = 1 (typical star, photon-cut tracker)": m_cut,
-        "N stars with iota >= 1 (star-count fit)": n_cut,
-        "extrapolated 1/tr(P) at n_target, iota >= 1 only (lower curve) [rad^-2]": float(lower),
-        "G from upper curve [rad m^2 s^0.5]": float(1 / np.sqrt(upper)),
-        "G from lower curve [rad m^2 s^0.5]": float(1 / np.sqrt(lower)),
-        "Poisson (exact E[F] = iota x per-photon F) / iota-cut, at n_target": float(upper / lower),
-    })
+    q.update(
+        {
+            f"extrapolation slope d log(1/trP) / d log N ({p.extrapolate})": slope,
+            "extrapolated 1/tr(P) at n_target, all stars (upper curve) [rad^-2]": float(upper),
+            "magnitude where iota = 1 (typical star, photon-cut tracker)": m_cut,
+            "N stars with iota >= 1 (star-count fit)": n_cut,
+            "extrapolated 1/tr(P) at n_target, iota >= 1 only (lower curve) [rad^-2]": float(lower),
+            "G from upper curve [rad m^2 s^0.5]": float(1 / np.sqrt(upper)),
+            "G from lower curve [rad m^2 s^0.5]": float(1 / np.sqrt(lower)),
+            "Poisson (exact E[F] = iota x per-photon F) / iota-cut, at n_target": float(
+                upper / lower
+            ),
+        }
+    )
     nn = np.geomspace(n[0], p.n_target, 50)
-    ax.loglog(nn, 10 ** (intercept + slope * np.log10(nn)), "k--", lw=0.8,
-              label="extrapolation (Poisson: all stars)")
-    ax.loglog(nn, 10 ** (intercept + slope * np.log10(np.minimum(nn, n_cut))), "k:", lw=0.8,
-              label="extrapolation, ι ≥ 1 only")
+    ax.loglog(
+        nn,
+        10 ** (intercept + slope * np.log10(nn)),
+        "k--",
+        lw=0.8,
+        label="extrapolation (Poisson: all stars)",
+    )
+    ax.loglog(
+        nn,
+        10 ** (intercept + slope * np.log10(np.minimum(nn, n_cut))),
+        "k:",
+        lw=0.8,
+        label="extrapolation, ι ≥ 1 only",
+    )
     ax.set(xlabel="N brightest stars", ylabel="1/tr(P) [rad⁻²] (D = 1 m, t = 1 s)")
     ax.legend(fontsize=8)
-    table = [dict(label=k, n=v[2][:: max(1, len(v[2]) // 50)].tolist(),
-                  info=v[3][:: max(1, len(v[3]) // 50)].tolist()) for k, v in results.items()]
+    table = [
+        dict(
+            label=k,
+            n=v[2][:: max(1, len(v[2]) // 50)].tolist(),
+            info=v[3][:: max(1, len(v[3]) // 50)].tolist(),
+        )
+        for k, v in results.items()
+    ]
     return RunResult(q, {"curves": table}, {"fig_7_7": fig})
 
 
@@ -158,13 +186,16 @@ class TemperatureLimits:
 
 def run_temperature_limits(p: TemperatureLimits, seed: int) -> RunResult:
     table = next(iter(catalog_chunks(p.catalog)))
-    theta = {lim: bound.catalog_bound(table, p.magnitude, p.colour, t_min=lim[0], t_max=lim[1])
-             for lim in (p.reference, *p.limits)}
+    theta = {
+        lim: bound.catalog_bound(table, p.magnitude, p.colour, t_min=lim[0], t_max=lim[1])
+        for lim in (p.reference, *p.limits)
+    }
     q = {}
     for (lo, hi), th in theta.items():
         q[f"theta_rms [rad], T in {lo:g}-{hi:g} K"] = th
         q[f"theta ratio to {p.reference[0]:g}-{p.reference[1]:g} K, T in {lo:g}-{hi:g} K"] = (
-            th / theta[p.reference])
+            th / theta[p.reference]
+        )
     fig, ax = plt.subplots(figsize=(6, 4))
     labels = [f"{lo:g}-{hi:g}" for lo, hi in theta]
     ax.bar(labels, [theta[k] for k in theta])
@@ -195,20 +226,29 @@ def run_sky_map(p: SkyMap, seed: int) -> RunResult:
     t, c, ok = bound.star_parameters(table, model)
     r = table.unit_vectors()[ok]
     f = np.asarray(bound.centroid_fisher(t[ok], c[ok], p.diameter, p.exposure))
-    ra, dec, theta, count = bound.sky_map(r, f, p.fov_deg, p.n_pointings)
+    ra, dec, theta, count = bound.sky_map(
+        r, f, fov=np.deg2rad(p.fov_deg), n_pointings=p.n_pointings
+    )
     arcsec = np.rad2deg(theta) * 3600
-    q = {"stars used": float(ok.sum()),
-         "4pi bound theta_rms [arcsec]": float(np.rad2deg(
-             bound.theta_rms(bound.attitude_fisher(r, f))) * 3600),
-         "FOV bound median theta_rms [arcsec]": float(np.median(arcsec)),
-         "FOV bound best theta_rms [arcsec]": float(np.min(arcsec)),
-         "FOV bound worst theta_rms [arcsec]": float(np.max(arcsec)),
-         "stars in FOV, median": float(np.median(count))}
+    q = {
+        "stars used": float(ok.sum()),
+        "4pi bound theta_rms [arcsec]": float(
+            np.rad2deg(bound.theta_rms(bound.attitude_fisher(r, f))) * 3600
+        ),
+        "FOV bound median theta_rms [arcsec]": float(np.median(arcsec)),
+        "FOV bound best theta_rms [arcsec]": float(np.min(arcsec)),
+        "FOV bound worst theta_rms [arcsec]": float(np.max(arcsec)),
+        "stars in FOV, median": float(np.median(count)),
+    }
     if p.detector_band:
-        fb = np.asarray(bound.centroid_fisher_band(t[ok], c[ok], p.diameter, p.exposure,
-                                                   ph.passband(p.detector_band)))
+        fb = np.asarray(
+            bound.centroid_fisher_band(
+                t[ok], c[ok], p.diameter, p.exposure, ph.passband(p.detector_band)
+            )
+        )
         q[f"4pi bound, {p.detector_band}-band detector [arcsec]"] = float(
-            np.rad2deg(bound.theta_rms(bound.attitude_fisher(r, fb))) * 3600)
+            np.rad2deg(bound.theta_rms(bound.attitude_fisher(r, fb))) * 3600
+        )
         q[f"information fraction inside {p.detector_band}"] = float(fb.sum() / f.sum())
     if p.uncertainty_stars:
         sig_m = table.magnitude_errors.get(p.magnitude, table.magnitude_errors.get("Hp"))
@@ -218,19 +258,29 @@ def run_sky_map(p: SkyMap, seed: int) -> RunResult:
             good = ok & np.isfinite(sig_m) & np.isfinite(sig_c)
             idx = np.flatnonzero(good)[np.argsort(mag[good])][: p.uncertainty_stars]
             th, s, _, _ = bound.theta_with_uncertainty(
-                table.unit_vectors()[idx], mag[idx], ci[idx], sig_m[idx], sig_c[idx], model,
-                p.diameter, p.exposure)
+                table.unit_vectors()[idx],
+                mag[idx],
+                ci[idx],
+                sig_m[idx],
+                sig_c[idx],
+                model,
+                p.diameter,
+                p.exposure,
+            )
             q[f"theta_rms of {len(idx)} brightest [arcsec]"] = float(np.rad2deg(th) * 3600)
             q["its 1-sigma uncertainty from catalogue errors [arcsec]"] = float(
-                np.rad2deg(s) * 3600)
+                np.rad2deg(s) * 3600
+            )
             q["relative uncertainty"] = s / th
     fig = plt.figure(figsize=(8, 4.5))
     ax = fig.add_subplot(111, projection="mollweide")
-    sc = ax.scatter(np.where(ra > np.pi, ra - 2 * np.pi, ra), dec, c=np.log10(arcsec), s=12,
-                    cmap="viridis")
+    sc = ax.scatter(
+        np.where(ra > np.pi, ra - 2 * np.pi, ra), dec, c=np.log10(arcsec), s=12, cmap="viridis"
+    )
     fig.colorbar(sc, label="log10 θ_rms,min [arcsec]")
-    ax.set_title(f"D = {p.diameter:g} m, t = {p.exposure:g} s, {p.fov_deg:g}° FOV, "
-                 f"{p.catalog}", fontsize=9)
+    ax.set_title(
+        f"D = {p.diameter:g} m, t = {p.exposure:g} s, {p.fov_deg:g}° FOV, {p.catalog}", fontsize=9
+    )
     return RunResult(q, {}, {"sky_map": fig})
 
 
@@ -264,13 +314,18 @@ def run_commercial_trackers(p: CommercialTrackers, seed: int) -> RunResult:
         gap = float(np.log10(row.theta_rms_arcsec / bound_mid))
         gaps.append(gap)
         q[f"{row.product}: log10(reported / bound)"] = gap
-        table.append(dict(product=row.product, D_m=row.diameter,
-                          theta_rms_arcsec=row.theta_rms_arcsec, log10_gap=gap))
+        table.append(
+            dict(
+                product=row.product,
+                D_m=row.diameter,
+                theta_rms_arcsec=row.theta_rms_arcsec,
+                log10_gap=gap,
+            )
+        )
     q["trackers placed"] = float(len(gaps))
     q["trackers in table"] = float(len(rows))
     if gaps:
         q["median log10(reported / bound)"] = float(np.median(gaps))
-    ax.set(xlabel="D² t^½ [m² s^½] (segments: assumed exposure range)",
-           ylabel="θ_rms [arcsec]")
+    ax.set(xlabel="D² t^½ [m² s^½] (segments: assumed exposure range)", ylabel="θ_rms [arcsec]")
     ax.legend(fontsize=7)
     return RunResult(q, {"trackers": table}, {"fig_7_8": fig})

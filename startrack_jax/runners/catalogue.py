@@ -14,7 +14,7 @@ from scipy.spatial import cKDTree
 
 from startrack_jax import observe as ob
 from startrack_jax.catalog import load_hipparcos2, merge_close_stars, star_count_fit, table_3_1
-from startrack_jax.catalog.prepare import TABLE_3_1_TOLERANCES
+from startrack_jax.catalog.star_counts import TABLE_3_1_TOLERANCES
 
 from ..results import RunResult
 

@@ -16,14 +16,17 @@ is P = T · P(X ≥ k), X ~ Binomial(n, p), T the kernels tried (a Bonferroni bo
 hypotheses the search looked at), 1 when k = 0 (nothing beyond the pyramid checked it). The
 model ignores the clustering of catalogue stars and the real intersection's shape; the
 calibration experiment measures how far that moves it. Plain Python: the reference identifier
-(numpy, scipy) and the batched one (JAX) both take p from here.
+(numpy, scipy: ``pyramid_false_match``) and the batched one (JAX) both take p from here.
 """
 
 from __future__ import annotations
 
 import math
 
-ARCSEC = math.pi / (180 * 3600)
+import numpy as np
+from scipy import stats
+
+from .config import ARCSEC
 
 
 def chance_identification_probability(n_catalogue: int, tolerance_arcsec: float) -> float:
@@ -33,4 +36,22 @@ def chance_identification_probability(n_catalogue: int, tolerance_arcsec: float)
     return -math.expm1(-rho * d * d)
 
 
-__all__ = ["chance_identification_probability"]
+def pyramid_false_match(
+    local: np.ndarray,
+    n: int,
+    confirmed: bool,
+    n_catalogue: int,
+    tolerance_arcsec: float,
+    n_tried: int,
+) -> float:
+    """Step 8's P for a confirmed kernel's identities ``local`` (scipy's binomial: the
+    oracle the batched identifier's jax.scipy betainc is checked against)."""
+    n_pyr = 4 if confirmed else 3
+    k = int(np.sum(local >= 0)) - n_pyr
+    if k <= 0:
+        return 1.0
+    p = chance_identification_probability(n_catalogue, tolerance_arcsec)
+    return float(min(1.0, n_tried * stats.binom.sf(k - 1, n - n_pyr, p)))
+
+
+__all__ = ["chance_identification_probability", "pyramid_false_match"]

@@ -84,7 +84,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..attitude import estimate_attitude
-from .acceptance import chance_identification_probability
+from .acceptance import pyramid_false_match
 from .config import ARCSEC, COLLINEAR, PyramidConfig, Status
 from .kernels import kernel_sequence
 from .kvector import kvector_query
@@ -279,26 +279,6 @@ def proper_match(v: np.ndarray, catalog_vectors: np.ndarray, local: np.ndarray) 
     det(Σ b rᵀ) > ``COLLINEAR`` over the identified entries (step 8)."""
     got = local >= 0
     return bool(np.linalg.det(v[got].T @ catalog_vectors[local[got]]) > COLLINEAR)
-
-
-def pyramid_false_match(
-    local: np.ndarray,
-    n: int,
-    confirmed: bool,
-    n_catalogue: int,
-    tolerance_arcsec: float,
-    n_tried: int,
-) -> float:
-    """Step 8's P for a confirmed kernel's identities ``local`` (scipy's binomial: the
-    oracle the batched identifier's jax.scipy betainc is checked against)."""
-    from scipy import stats
-
-    n_pyr = 4 if confirmed else 3
-    k = int(np.sum(local >= 0)) - n_pyr
-    if k <= 0:
-        return 1.0
-    p = chance_identification_probability(n_catalogue, tolerance_arcsec)
-    return float(min(1.0, n_tried * stats.binom.sf(k - 1, n - n_pyr, p)))
 
 
 def identify_scene(

@@ -23,9 +23,8 @@ from startrack_jax.catalog.prepare import (
     prepare_catalog,
     propagate_proper_motion,
     read_catalog,
-    star_count_fit,
-    table_3_1,
 )
+from startrack_jax.catalog.star_counts import star_count_fit, table_3_1
 from startrack_jax.catalog.table import MAS, StarTable
 
 ARCSEC = np.pi / (180.0 * 3600.0)
