@@ -43,8 +43,9 @@ MODEL = bound.StarModel("J", ("J", "H"))
 # A PSC record (psc_aaa.gz line 1); fields 0 ra, 1 decl, 6 j_m, 10 h_m, 14 k_m are replaced.
 _PSC_FIELDS = PSC_SAMPLE_RECORD.split("|")
 _VARIABLE = {0: "%.6f", 1: "%.6f", 6: "%.3f", 10: "%.3f", 14: "%.3f"}
-_ROW_FORMAT = "|".join(_VARIABLE.get(i, f.replace("%", "%%"))
-                       for i, f in enumerate(_PSC_FIELDS)) + "\n"
+_ROW_FORMAT = (
+    "|".join(_VARIABLE.get(i, f.replace("%", "%%")) for i, f in enumerate(_PSC_FIELDS)) + "\n"
+)
 assert len(_PSC_FIELDS) == 60
 
 
@@ -102,16 +103,23 @@ def bench_in_memory(n_stars: int, seed: int) -> None:
         f = jax.block_until_ready(_jax_fisher(r, t, c))
         t_jax += time.perf_counter() - t0
         total_jax += np.asarray(f)
-    rel = np.max(np.abs(acc.matrices.sum(axis=0) - total_jax / FISHER_CONSTANT)) / \
-        np.max(np.abs(total_jax / FISHER_CONSTANT))
+    rel = np.max(np.abs(acc.matrices.sum(axis=0) - total_jax / FISHER_CONSTANT)) / np.max(
+        np.abs(total_jax / FISHER_CONSTANT)
+    )
     rate = n_stars / t_acc
-    print(f"    FisherAccumulator.add_stars   : {t_acc:8.3f} s  {rate:10.3g} stars/s  "
-          f"(target >= 1e7: {'met' if rate >= 1e7 else 'NOT met'}; first call on a new "
-          f"shape {warm_acc:.2f} s, excluded)")
-    print(f"    centroid_fisher+attitude_fisher (jax jit, one 3x3 sum): {t_jax:8.3f} s  "
-          f"{n_stars / t_jax:10.3g} stars/s  (compile {warm_jax:.2f} s, excluded)")
-    print(f"    sum over bins vs jax sum: max rel. difference {rel:.1e}; "
-          f"{acc.counts.sum()} stars binned, {acc.counts_cut.sum()} with iota >= 1")
+    print(
+        f"    FisherAccumulator.add_stars   : {t_acc:8.3f} s  {rate:10.3g} stars/s  "
+        f"(target >= 1e7: {'met' if rate >= 1e7 else 'NOT met'}; first call on a new "
+        f"shape {warm_acc:.2f} s, excluded)"
+    )
+    print(
+        f"    centroid_fisher+attitude_fisher (jax jit, one 3x3 sum): {t_jax:8.3f} s  "
+        f"{n_stars / t_jax:10.3g} stars/s  (compile {warm_jax:.2f} s, excluded)"
+    )
+    print(
+        f"    sum over bins vs jax sum: max rel. difference {rel:.1e}; "
+        f"{acc.counts.sum()} stars binned, {acc.counts_cut.sum()} with iota >= 1"
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -159,9 +167,17 @@ def _warm_up(sizes: set[int]) -> float:
     for n in sorted(sizes):
         nan = np.full(n, np.nan)
         j = np.linspace(5.0, 15.0, n)
-        table = StarTable(catalog="warm-up", ids=np.arange(n), ra=np.zeros(n), dec=np.zeros(n),
-                          epoch=2000.0, pm_ra=nan, pm_dec=nan, parallax=nan,
-                          magnitudes={"J": j, "H": j - 0.4})
+        table = StarTable(
+            catalog="warm-up",
+            ids=np.arange(n),
+            ra=np.zeros(n),
+            dec=np.zeros(n),
+            epoch=2000.0,
+            pm_ra=nan,
+            pm_dec=nan,
+            parallax=nan,
+            magnitudes={"J": j, "H": j - 0.4},
+        )
         bound.FisherAccumulator().add_table(table, MODEL)
     return time.perf_counter() - t0
 
@@ -172,18 +188,24 @@ def _chunk_sizes(n: int, chunk: int) -> set[int]:
 
 def bench_streaming(rows: int, chunk_rows: int, seed: int, workdir: Path) -> None:
     small_rows = max(rows // 10, 1)
-    print(f"(b) 2MASS stream: iter_2mass(chunk_rows={chunk_rows:.3g}) -> bound.accumulate, "
-          f"StarModel('J', ('J', 'H'))")
+    print(
+        f"(b) 2MASS stream: iter_2mass(chunk_rows={chunk_rows:.3g}) -> bound.accumulate, "
+        f"StarModel('J', ('J', 'H'))"
+    )
     small, big = workdir / "psc_small.gz", workdir / "psc_big.gz"
     t0 = time.perf_counter()
     write_psc([(small, small_rows), (big, rows)], seed)
     gen = time.perf_counter() - t0
-    print(f"    generated {rows:.3g} + {small_rows:.3g} rows in {gen:.1f} s "
-          f"(gzip level 1: {big.stat().st_size / 1e6:.0f} MB + "
-          f"{small.stat().st_size / 1e6:.0f} MB)")
+    print(
+        f"    generated {rows:.3g} + {small_rows:.3g} rows in {gen:.1f} s "
+        f"(gzip level 1: {big.stat().st_size / 1e6:.0f} MB + "
+        f"{small.stat().st_size / 1e6:.0f} MB)"
+    )
     warm = _warm_up(_chunk_sizes(small_rows, chunk_rows) | _chunk_sizes(rows, chunk_rows))
-    print(f"    warm-up (JAX compile + one chunk per shape): {warm:.1f} s (excluded); "
-          f"ru_maxrss now {_maxrss_mb():.0f} MB")
+    print(
+        f"    warm-up (JAX compile + one chunk per shape): {warm:.1f} s (excluded); "
+        f"ru_maxrss now {_maxrss_mb():.0f} MB"
+    )
     for path, n in ((small, small_rows), (big, rows)):
         before = _maxrss_mb()
         tracemalloc.start()
@@ -194,9 +216,11 @@ def bench_streaming(rows: int, chunk_rows: int, seed: int, workdir: Path) -> Non
         tracemalloc.stop()
         after = _maxrss_mb()
         assert acc.counts.sum() == n, (acc.counts.sum(), n)
-        print(f"    {n:9.3g} rows: {dt:7.1f} s {n / dt:9.3g} rows/s (under tracemalloc); "
-              f"tracemalloc peak {peak:6.1f} MB; ru_maxrss {before:.0f} -> {after:.0f} MB "
-              f"(+{after - before:.0f})")
+        print(
+            f"    {n:9.3g} rows: {dt:7.1f} s {n / dt:9.3g} rows/s (under tracemalloc); "
+            f"tracemalloc peak {peak:6.1f} MB; ru_maxrss {before:.0f} -> {after:.0f} MB "
+            f"(+{after - before:.0f})"
+        )
     # where the time goes, without tracemalloc's per-allocation cost, on the small file
     t0 = time.perf_counter()
     for _ in iter_2mass([small], chunk_rows):
@@ -205,21 +229,32 @@ def bench_streaming(rows: int, chunk_rows: int, seed: int, workdir: Path) -> Non
     t0 = time.perf_counter()
     bound.accumulate(iter_2mass([small], chunk_rows), MODEL)
     total = time.perf_counter() - t0
-    print(f"    {small_rows:9.3g} rows, no tracemalloc: {total:7.1f} s {small_rows / total:9.3g} "
-          f"rows/s; of which iter_2mass alone {parse:.1f} s ({small_rows / parse:.3g} rows/s), "
-          f"star_parameters + add_stars {total - parse:.1f} s")
+    print(
+        f"    {small_rows:9.3g} rows, no tracemalloc: {total:7.1f} s {small_rows / total:9.3g} "
+        f"rows/s; of which iter_2mass alone {parse:.1f} s ({small_rows / parse:.3g} rows/s), "
+        f"star_parameters + add_stars {total - parse:.1f} s"
+    )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--stars", type=_count, default=10_000_000,
-                        help="stars for (a) (default 1e7)")
-    parser.add_argument("--rows", type=_count, default=10_000_000,
-                        help="rows of the generated 2MASS file for (b) (default 1e7)")
-    parser.add_argument("--chunk-rows", type=_count, default=None,
-                        help="iter_2mass chunk for (b) (default min(1e5, rows/10); iter_2mass's "
-                        "own 1e6 needs ~36 GB: star_parameters' vmapped Newton colour-"
-                        "temperature solve holds ~36 kB per star)")
+    parser.add_argument(
+        "--stars", type=_count, default=10_000_000, help="stars for (a) (default 1e7)"
+    )
+    parser.add_argument(
+        "--rows",
+        type=_count,
+        default=10_000_000,
+        help="rows of the generated 2MASS file for (b) (default 1e7)",
+    )
+    parser.add_argument(
+        "--chunk-rows",
+        type=_count,
+        default=None,
+        help="iter_2mass chunk for (b) (default min(1e5, rows/10); iter_2mass's "
+        "own 1e6 needs ~36 GB: star_parameters' vmapped Newton colour-"
+        "temperature solve holds ~36 kB per star)",
+    )
     parser.add_argument("--quick", action="store_true", help="1e6 stars, 2e5 rows")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()

@@ -34,23 +34,28 @@ def main() -> None:
     rows = {"one process": args.scenes / (time.perf_counter() - t0)}
     for workers in (1, 2):
         with client_for(workers=workers) as client:
-            mc.run_monte_carlo(setup, args.chunk * workers, seed=1, chunk=args.chunk,
-                               progress=False, client=client)  # compile on every worker
+            mc.run_monte_carlo(
+                setup, args.chunk * workers, seed=1, chunk=args.chunk, progress=False, client=client
+            )  # compile on every worker
             t0 = time.perf_counter()
-            res = mc.run_monte_carlo(setup, args.scenes, seed=5, chunk=args.chunk,
-                                     progress=False, client=client)
+            res = mc.run_monte_carlo(
+                setup, args.scenes, seed=5, chunk=args.chunk, progress=False, client=client
+            )
             rows[f"dask, {workers} worker(s)"] = args.scenes / (time.perf_counter() - t0)
             if res.counts != one.counts:
                 raise SystemExit(f"totals differ with {workers} workers")
     load = os.getloadavg()[0]
-    print(f"{os.cpu_count()} cores, load {load:.2f}; {args.scenes} scenes, chunk {args.chunk}; "
-          "totals identical to one process")
+    print(
+        f"{os.cpu_count()} cores, load {load:.2f}; {args.scenes} scenes, chunk {args.chunk}; "
+        "totals identical to one process"
+    )
     for name, rate in rows.items():
         print(f"  {name:20s} {rate:9.0f} scenes/s  ({rate / rows['one process']:.2f}x)")
     out = ROOT / "results" / "benchmarks"
     out.mkdir(parents=True, exist_ok=True)
-    (out / "bench_montecarlo_dask.json").write_text(json.dumps(
-        {"scenes_per_s": rows, "load": load, "scenes": args.scenes}, indent=1))
+    (out / "bench_montecarlo_dask.json").write_text(
+        json.dumps({"scenes_per_s": rows, "load": load, "scenes": args.scenes}, indent=1)
+    )
 
 
 if __name__ == "__main__":

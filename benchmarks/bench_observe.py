@@ -69,16 +69,22 @@ def main() -> None:
         del scenes, truth
     t_run = time.perf_counter() - t0
 
-    print(f"jax {jax.__version__}, {os.cpu_count()} CPUs, {jax.devices()[0].platform}; "
-          f"catalogue {len(cat)} stars (V <= 7), index {index.vectors.shape[0] - 1} stars, "
-          f"{index.candidates.shape[0]} cells x {index.candidates.shape[1]} candidates "
-          f"(grid {index.grid})")
-    print(f"index build {t_index:.2f} s; compile {t_compile:.2f} s "
-          f"({len(sizes)} shape{'s' if len(sizes) > 1 else ''}); peak RSS after warm-up "
-          f"{rss_warm:.0f} MiB")
-    print(f"observe: {n_total} scenes in {t_run:.2f} s = {n_total / t_run:,.0f} scenes/s "
-          f"(chunk {chunk}); mean detections/scene {n_det / n_total:.4f}; truncated "
-          f"{n_trunc / n_total:.2e}; peak RSS {peak_rss_mib():.0f} MiB")
+    print(
+        f"jax {jax.__version__}, {os.cpu_count()} CPUs, {jax.devices()[0].platform}; "
+        f"catalogue {len(cat)} stars (V <= 7), index {index.vectors.shape[0] - 1} stars, "
+        f"{index.candidates.shape[0]} cells x {index.candidates.shape[1]} candidates "
+        f"(grid {index.grid})"
+    )
+    print(
+        f"index build {t_index:.2f} s; compile {t_compile:.2f} s "
+        f"({len(sizes)} shape{'s' if len(sizes) > 1 else ''}); peak RSS after warm-up "
+        f"{rss_warm:.0f} MiB"
+    )
+    print(
+        f"observe: {n_total} scenes in {t_run:.2f} s = {n_total / t_run:,.0f} scenes/s "
+        f"(chunk {chunk}); mean detections/scene {n_det / n_total:.4f}; truncated "
+        f"{n_trunc / n_total:.2e}; peak RSS {peak_rss_mib():.0f} MiB"
+    )
 
 
 if __name__ == "__main__":

@@ -49,10 +49,10 @@ def grid_magnitudes(system, t, step_m, chunk=2000):
         grid = np.arange(lo, hi + step_m / 2, step_m)
         r = np.asarray(band(grid))
         for s in range(0, len(t), chunk):
-            tt = t[s:s + chunk, None]
+            tt = t[s : s + chunk, None]
             exitance = 2 * np.pi * H * C**2 / grid**5 / np.expm1(H * C / (grid * K * tt))
             flux = np.trapezoid(exitance * r, grid, axis=1)
-            out[s:s + chunk, j] = -2.5 * (np.log10(flux) - float(system.log_reference_flux[j]))
+            out[s : s + chunk, j] = -2.5 * (np.log10(flux) - float(system.log_reference_flux[j]))
     return out
 
 
@@ -67,19 +67,20 @@ def speclite_magnitudes(system, t, chunk=2000):
         grid = np.linspace(lo, hi, int(round((hi - lo) / 1e-10)) + 1)
         resp = np.array(band.photon_response(grid))
         resp[0] = resp[-1] = 0.0
-        filt = speclite.filters.FilterResponse(grid * 1e10 * u.AA, resp,
-                                               meta=dict(group_name="bench", band_name=name))
+        filt = speclite.filters.FilterResponse(
+            grid * 1e10 * u.AA, resp, meta=dict(group_name="bench", band_name=name)
+        )
         # photon-weighted ∫ f λ R_ph dλ ∝ ∫ f R_E dλ; calibrate the constant on one temperature
         wl_aa = grid * 1e10
         scale = None
         for s in range(0, len(t), chunk):
-            tt = t[s:s + chunk, None]
+            tt = t[s : s + chunk, None]
             f = 2 * np.pi * H * C**2 / grid**5 / np.expm1(H * C / (grid * K * tt))
             conv = np.asarray(filt.convolve_with_array(wl_aa, f, photon_weighted=True))
             if scale is None:
                 ref = grid_magnitudes(system, t[:1], 1e-10)[0, j]
                 scale = ref + 2.5 * np.log10(conv[0])
-            out[s:s + chunk, j] = scale - 2.5 * np.log10(conv)
+            out[s : s + chunk, j] = scale - 2.5 * np.log10(conv)
     return out
 
 
@@ -92,18 +93,22 @@ def main() -> None:
     rng = np.random.default_rng(0)
     t = rng.uniform(2000.0, 30000.0, args.n)
     system = ph.photometric_system(BANDS)
-    print(f"{args.n} temperatures, bands {BANDS}, {system.nodes.shape[1]} nodes/band; "
-          f"{jax.devices()[0].platform}, {jax.local_device_count()} device(s)")
+    print(
+        f"{args.n} temperatures, bands {BANDS}, {system.nodes.shape[1]} nodes/band; "
+        f"{jax.devices()[0].platform}, {jax.local_device_count()} device(s)"
+    )
 
     t_jax = jax.numpy.asarray(t)
     t0 = time.perf_counter()
     jax.block_until_ready(ph.system_magnitudes(system, t_jax))
     first = time.perf_counter() - t0
-    t_run, m_jax = timed(lambda: jax.block_until_ready(ph.system_magnitudes(system, t_jax)),
-                         args.repeat)
+    t_run, m_jax = timed(
+        lambda: jax.block_until_ready(ph.system_magnitudes(system, t_jax)), args.repeat
+    )
     m_jax = np.asarray(m_jax)
-    print(f"photometry (jax, jit)       : {t_run:8.4f} s   "
-          f"(first call incl. compile {first:.3f} s)")
+    print(
+        f"photometry (jax, jit)       : {t_run:8.4f} s   (first call incl. compile {first:.3f} s)"
+    )
 
     t_np, m_np = timed(lambda: numpy_magnitudes(system, t), max(1, args.repeat // 2))
     print(f"same quadrature, numpy      : {t_np:8.4f} s   ratio {t_np / t_run:6.1f}x")
@@ -111,8 +116,10 @@ def main() -> None:
     n_sl = min(args.n, 20_000)
     t_sl, m_sl = timed(lambda: speclite_magnitudes(system, t[:n_sl]), 1)
     t_sl *= args.n / n_sl
-    print(f"speclite convolve, 1 Å grid : {t_sl:8.4f} s   ratio {t_sl / t_run:6.1f}x"
-          f"   ({n_sl} temperatures timed, scaled)")
+    print(
+        f"speclite convolve, 1 Å grid : {t_sl:8.4f} s   ratio {t_sl / t_run:6.1f}x"
+        f"   ({n_sl} temperatures timed, scaled)"
+    )
 
     k = min(args.n_reference, args.n)
     ref = grid_magnitudes(system, t[:k], 0.1e-10)
@@ -120,10 +127,13 @@ def main() -> None:
     for label, m in (("jax", m_jax[:k]), ("numpy", m_np[:k]), ("speclite", m_sl[:k])):
         err = np.max(np.abs(m - ref))
         cerr = np.max(np.abs(colours(m) - colours(ref)))
-        print(f"max |Δm| vs 0.1 Å reference ({k} T): {label:8s} {err:.2e} mag "
-              f"(B−V, V−I: {cerr:.2e})")
-    print(f"target: ≤ 0.1 s per 1e5 temperatures at ≤ 1e-5 mag -> "
-          f"{t_run * 1e5 / args.n:.3f} s, {np.max(np.abs(m_jax[:k] - ref)):.1e} mag")
+        print(
+            f"max |Δm| vs 0.1 Å reference ({k} T): {label:8s} {err:.2e} mag (B−V, V−I: {cerr:.2e})"
+        )
+    print(
+        f"target: ≤ 0.1 s per 1e5 temperatures at ≤ 1e-5 mag -> "
+        f"{t_run * 1e5 / args.n:.3f} s, {np.max(np.abs(m_jax[:k] - ref)):.1e} mag"
+    )
 
 
 if __name__ == "__main__":

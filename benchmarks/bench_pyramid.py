@@ -41,13 +41,17 @@ def main() -> None:
     ap.add_argument("--reference", type=int, default=2000, help="scenes for the numpy oracle")
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"jax {jax.__version__} on {jax.devices()[0].platform}")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"jax {jax.__version__} on {jax.devices()[0].platform}"
+    )
     setup = thesis_setup("magnitude", PyramidConfig.v03())
     db, cfg = setup.database, setup.pyramid
     print(f"database: {db.n_stars} stars, {db.n_pairs} pairs; config {cfg}")
-    for label, obs in (("all detected stars (Table 5.9)", setup.observation),
-                       ("10 brightest", dataclasses.replace(setup.observation, n_brightest=10))):
+    for label, obs in (
+        ("all detected stars (Table 5.9)", setup.observation),
+        ("10 brightest", dataclasses.replace(setup.observation, n_brightest=10)),
+    ):
         scenes, _ = ob.simulate(setup.index, obs, jax.random.PRNGKey(0), args.scenes)
         scenes = jax.tree.map(np.asarray, scenes)
         n_mean = scenes.mask.sum(1).mean()
@@ -65,20 +69,31 @@ def main() -> None:
         t0 = time.perf_counter()
         ref = identify_reference(db, sub, cfg)
         t_ref = time.perf_counter() - t0
-        same = (np.array_equal(ref.ids, out["ids"][: args.reference])
-                and np.array_equal(ref.status, out["status"][: args.reference]))
+        same = np.array_equal(ref.ids, out["ids"][: args.reference]) and np.array_equal(
+            ref.status, out["status"][: args.reference]
+        )
         per = 1e6 / args.scenes
-        print(f"  first call (compile + run): {compile_1:.2f} s (1 thread), "
-              f"{compile_2:.2f} s (2 threads)")
+        print(
+            f"  first call (compile + run): {compile_1:.2f} s (1 thread), "
+            f"{compile_2:.2f} s (2 threads)"
+        )
         print(f"  JAX, 1 thread : {t1 * per:8.1f} µs per identification")
-        print(f"  JAX, 2 threads: {t2 * per:8.1f} µs per identification "
-              f"({args.scenes / t2:,.0f} per second)")
-        print(f"  numpy reference: {t_ref * 1e6 / args.reference:7.1f} µs per identification "
-              f"({args.reference} scenes; outcomes identical to JAX: {same})")
-        print(f"  mean kernels tried {out['n_kernels'].mean():.3f}; identified "
-              f"{np.mean(out['status'] == 0):.4f}")
-    print("\nthesis ≈ 255 µs (C++, i7-4500U); open-source C++ Pyramid ≈ 150 µs (one core, "
-          "10 brightest): context figures, not measured here")
+        print(
+            f"  JAX, 2 threads: {t2 * per:8.1f} µs per identification "
+            f"({args.scenes / t2:,.0f} per second)"
+        )
+        print(
+            f"  numpy reference: {t_ref * 1e6 / args.reference:7.1f} µs per identification "
+            f"({args.reference} scenes; outcomes identical to JAX: {same})"
+        )
+        print(
+            f"  mean kernels tried {out['n_kernels'].mean():.3f}; identified "
+            f"{np.mean(out['status'] == 0):.4f}"
+        )
+    print(
+        "\nthesis ≈ 255 µs (C++, i7-4500U); open-source C++ Pyramid ≈ 150 µs (one core, "
+        "10 brightest): context figures, not measured here"
+    )
 
 
 if __name__ == "__main__":

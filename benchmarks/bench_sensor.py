@@ -35,7 +35,8 @@ import numpy as np
 import scipy.ndimage as ndi
 from scipy.special import erf
 
-from startrack_jax.sensor.camera import sensor_state, star1000_camera
+from startrack_jax.sensor.camera import star1000_camera
+from startrack_jax.sensor.fixed_pattern import sensor_state
 from startrack_jax.sensor.processing import correct_column_bias, extract_stars
 from startrack_jax.sensor.rendering import render_pixels
 
@@ -67,8 +68,9 @@ def np_process(img: np.ndarray, max_stars: int = 256) -> dict[str, np.ndarray]:
     sx = np.bincount(lab, v * cols, minlength=n + 1)
     sy = np.bincount(lab, v * rows, minlength=n + 1)
     ok = np.flatnonzero((cnt >= 3) & (cnt <= 200))[:max_stars]
-    return dict(x=sx[ok] / b[ok], y=sy[ok] / b[ok], brightness=b[ok],
-                magnitude=-2.5 * np.log10(b[ok]))
+    return dict(
+        x=sx[ok] / b[ok], y=sy[ok] / b[ok], brightness=b[ok], magnitude=-2.5 * np.log10(b[ok])
+    )
 
 
 def np_render(cam, state_np, x, y, v, rng) -> np.ndarray:
@@ -82,13 +84,17 @@ def np_render(cam, state_np, x, y, v, rng) -> np.ndarray:
     k = np.arange(st) - st // 2
     for xi, yi, ei in zip(x, y, e, strict=True):
         cx, cy = int(round(xi)), int(round(yi))
-        px = 0.5 * (erf((cx + k + hw - xi) / (np.sqrt(2) * sigma))
-                    - erf((cx + k - hw - xi) / (np.sqrt(2) * sigma)))
-        py = 0.5 * (erf((cy + k + hw - yi) / (np.sqrt(2) * sigma))
-                    - erf((cy + k - hw - yi) / (np.sqrt(2) * sigma)))
+        px = 0.5 * (
+            erf((cx + k + hw - xi) / (np.sqrt(2) * sigma))
+            - erf((cx + k - hw - xi) / (np.sqrt(2) * sigma))
+        )
+        py = 0.5 * (
+            erf((cy + k + hw - yi) / (np.sqrt(2) * sigma))
+            - erf((cy + k - hw - yi) / (np.sqrt(2) * sigma))
+        )
         r0, c0 = cy - st // 2 + st // 2, cx - st // 2 + st // 2  # padded frame offset st//2
-        signal[r0:r0 + st, c0:c0 + st] += ei * np.outer(py, px)
-    signal = signal[st // 2: st // 2 + ny, st // 2: st // 2 + nx]
+        signal[r0 : r0 + st, c0 : c0 + st] += ei * np.outer(py, px)
+    signal = signal[st // 2 : st // 2 + ny, st // 2 : st // 2 + nx]
     dark, offset, column = state_np
     n = rng.poisson(signal + dark * cam.exposure_s).astype(float)
     n = np.minimum(n, cam.full_well_e) + cam.read_noise_e * rng.standard_normal(n.shape)
@@ -122,8 +128,14 @@ def main() -> None:
     cam = star1000_camera(column_fpn_e=240.3)
     state = sensor_state(cam, jax.random.PRNGKey(args.seed))
     rng = np.random.default_rng(args.seed)
-    pos = [(rng.uniform(0, cam.nx - 1, args.stars), rng.uniform(0, cam.ny - 1, args.stars),
-            rng.uniform(2.0, 5.0, args.stars)) for _ in range(n_frames)]
+    pos = [
+        (
+            rng.uniform(0, cam.nx - 1, args.stars),
+            rng.uniform(0, cam.ny - 1, args.stars),
+            rng.uniform(2.0, 5.0, args.stars),
+        )
+        for _ in range(n_frames)
+    ]
     keys = [jax.random.PRNGKey(1000 + i) for i in range(n_frames)]
 
     # --- JAX: render, process (single and batched), fused render + process
@@ -131,8 +143,11 @@ def main() -> None:
         return render_pixels(cam, *pos[i], keys[i], state).adu[0]
 
     process = jax.jit(lambda im: extract_stars(correct_column_bias(im, N_SAMPLE, N_REJECT)))
-    fused = jax.jit(lambda x, y, v, k: extract_stars(correct_column_bias(
-        render_pixels(cam, x, y, v, k, state).adu[0], N_SAMPLE, N_REJECT)))
+    fused = jax.jit(
+        lambda x, y, v, k: extract_stars(
+            correct_column_bias(render_pixels(cam, x, y, v, k, state).adu[0], N_SAMPLE, N_REJECT)
+        )
+    )
 
     t0 = time.perf_counter()
     frame0 = jax.block_until_ready(jax_render(0))
@@ -162,7 +177,7 @@ def main() -> None:
     t_proc = (time.perf_counter() - t0) / n_frames
     t0 = time.perf_counter()
     for s in range(0, n_frames, batch):
-        jax.block_until_ready(process(frames[s:s + batch]))
+        jax.block_until_ready(process(frames[s : s + batch]))
     t_proc_b = (time.perf_counter() - t0) / n_frames
     t0 = time.perf_counter()
     for i in range(n_frames):
@@ -172,8 +187,11 @@ def main() -> None:
     c_fused -= t_fused
 
     # --- numpy
-    state_np = (np.asarray(state.dark_e_s[0]), np.asarray(state.offset_e[0]),
-                np.asarray(state.column_e[0]))
+    state_np = (
+        np.asarray(state.dark_e_s[0]),
+        np.asarray(state.offset_e[0]),
+        np.asarray(state.column_e[0]),
+    )
     nrng = np.random.default_rng(args.seed + 1)
     t0 = time.perf_counter()
     np_frames = [np_render(cam, state_np, *pos[i], nrng) for i in range(n_frames)]
@@ -188,21 +206,26 @@ def main() -> None:
     ref = np_process(np.asarray(frames[0]))
     got = process(frames[0])
     m = np.asarray(got.mask)
-    same = len(ref["x"]) == int(m.sum()) and np.allclose(np.asarray(got.x)[m], ref["x"],
-                                                         atol=1e-9)
+    same = len(ref["x"]) == int(m.sum()) and np.allclose(np.asarray(got.x)[m], ref["x"], atol=1e-9)
 
     fps = lambda t: f"{1 / t:8.1f} frames/s ({1e3 * t:7.1f} ms)"  # noqa: E731
-    print(f"jax {jax.__version__}, {os.cpu_count()} CPUs, {jax.devices()[0].platform}; "
-          f"{cam.nx} x {cam.ny} frames, {args.stars} stars/frame, {n_frames} frames, "
-          f"batch {batch}; {int(m.sum())} stars extracted from frame 0, "
-          f"numpy == jax: {same}")
-    print(f"compile: render {c_render:.2f} s, process {c_proc:.2f} s, process batch "
-          f"{c_batch:.2f} s, fused render+process {c_fused:.2f} s")
+    print(
+        f"jax {jax.__version__}, {os.cpu_count()} CPUs, {jax.devices()[0].platform}; "
+        f"{cam.nx} x {cam.ny} frames, {args.stars} stars/frame, {n_frames} frames, "
+        f"batch {batch}; {int(m.sum())} stars extracted from frame 0, "
+        f"numpy == jax: {same}"
+    )
+    print(
+        f"compile: render {c_render:.2f} s, process {c_proc:.2f} s, process batch "
+        f"{c_batch:.2f} s, fused render+process {c_fused:.2f} s"
+    )
     print(f"render    jax   {fps(t_render)}   numpy {fps(tn_render)}")
     print(f"process   jax   {fps(t_proc)}   numpy {fps(tn_proc)}")
     print(f"process   jax, vmap batch {batch}: {fps(t_proc_b)}")
-    print(f"render+process  jax fused {fps(t_fused)}   jax separate {fps(t_render + t_proc)}"
-          f"   numpy {fps(tn_render + tn_proc)}")
+    print(
+        f"render+process  jax fused {fps(t_fused)}   jax separate {fps(t_render + t_proc)}"
+        f"   numpy {fps(tn_render + tn_proc)}"
+    )
 
 
 if __name__ == "__main__":

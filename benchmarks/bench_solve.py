@@ -87,10 +87,14 @@ def ours(reps: int, cache: str) -> dict:
                     stages.setdefault(k, []).append(v)
             solved += sol.solved
             per_frame[n] = statistics.median(times)
-        out[label] = {"database_s": t_db, "first_calls_s": t_first, "solved": solved,
-                      "median_s": statistics.median(per_frame.values()),
-                      "per_frame_s": per_frame,
-                      "stage_median_s": {k: statistics.median(v) for k, v in stages.items()}}
+        out[label] = {
+            "database_s": t_db,
+            "first_calls_s": t_first,
+            "solved": solved,
+            "median_s": statistics.median(per_frame.values()),
+            "per_frame_s": per_frame,
+            "stage_median_s": {k: statistics.median(v) for k, v in stages.items()},
+        }
     return out
 
 
@@ -98,14 +102,20 @@ def cedar(python: str | None, reps: int) -> dict | None:
     if python is None:
         return None
     paths = sorted(str(p) for p in FRAMES.glob("*.png"))
-    res = subprocess.run([python, "-c", CEDAR_SCRIPT, str(reps), *paths], capture_output=True,
-                         text=True, check=True)
+    res = subprocess.run(
+        [python, "-c", CEDAR_SCRIPT, str(reps), *paths], capture_output=True, text=True, check=True
+    )
     rows = json.loads(res.stdout.strip().splitlines()[-1])
-    return {label: {"median_s": statistics.median(r[label]["median_s"] for r in rows.values()),
-                    "solve_step_median_s": statistics.median(r[label]["solve_step_s"]
-                                                             for r in rows.values()),
-                    "solved": sum(r[label]["ra"] is not None for r in rows.values())}
-            for label in ("fov", "nohint")}
+    return {
+        label: {
+            "median_s": statistics.median(r[label]["median_s"] for r in rows.values()),
+            "solve_step_median_s": statistics.median(
+                r[label]["solve_step_s"] for r in rows.values()
+            ),
+            "solved": sum(r[label]["ra"] is not None for r in rows.values()),
+        }
+        for label in ("fov", "nohint")
+    }
 
 
 def main() -> None:
@@ -118,11 +128,15 @@ def main() -> None:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     mine = ours(reps, args.cache)
     theirs = cedar(args.cedar_python, reps)
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"load {load:.2f}; {reps} repetitions per frame, 8 frames")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"load {load:.2f}; {reps} repetitions per frame, 8 frames"
+    )
     print(f"{'':28s}{'ours [ms]':>12s}{'cedar-solve [ms]':>18s}{'ratio':>8s}")
-    for label, c_label, what in (("fov", "fov", "hint 11.4 deg"),
-                                 ("range", "nohint", "ours 8-25 deg / cedar no hint")):
+    for label, c_label, what in (
+        ("fov", "fov", "hint 11.4 deg"),
+        ("range", "nohint", "ours 8-25 deg / cedar no hint"),
+    ):
         o = 1e3 * mine[label]["median_s"]
         c = None if theirs is None else 1e3 * theirs[c_label]["median_s"]
         ratio = "" if c is None else f"{o / c:8.2f}"
@@ -131,16 +145,21 @@ def main() -> None:
     for label in ("fov", "range"):
         m = mine[label]
         st = ", ".join(f"{k} {1e3 * v:.1f}" for k, v in m["stage_median_s"].items())
-        print(f"ours {label}: solved {m['solved']}/8; stages [ms]: {st}; database "
-              f"{m['database_s']:.1f} s; first calls (compile) {m['first_calls_s']:.1f} s")
+        print(
+            f"ours {label}: solved {m['solved']}/8; stages [ms]: {st}; database "
+            f"{m['database_s']:.1f} s; first calls (compile) {m['first_calls_s']:.1f} s"
+        )
     if theirs is not None:
-        print(f"cedar-solve solve step alone (after its extraction), hint: "
-              f"{1e3 * theirs['fov']['solve_step_median_s']:.1f} ms; solved "
-              f"{theirs['fov']['solved']}/8 (hint), {theirs['nohint']['solved']}/8 (no hint)")
+        print(
+            f"cedar-solve solve step alone (after its extraction), hint: "
+            f"{1e3 * theirs['fov']['solve_step_median_s']:.1f} ms; solved "
+            f"{theirs['fov']['solved']}/8 (hint), {theirs['nohint']['solved']}/8 (no hint)"
+        )
     out = ROOT / "results" / "benchmarks"
     out.mkdir(parents=True, exist_ok=True)
-    (out / "bench_solve.json").write_text(json.dumps(
-        {"ours": mine, "cedar_solve": theirs, "load": load, "reps": reps}, indent=1))
+    (out / "bench_solve.json").write_text(
+        json.dumps({"ours": mine, "cedar_solve": theirs, "load": load, "reps": reps}, indent=1)
+    )
 
 
 if __name__ == "__main__":

@@ -47,11 +47,13 @@ def _timed(f, *args, **kwargs):
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", default=str(ROOT / "results" / "benchmarks"),
-                    help="folder for device_check.json")
+    ap.add_argument(
+        "--out", default=str(ROOT / "results" / "benchmarks"), help="folder for device_check.json"
+    )
     args = ap.parse_args()
-    n_sim, n_id, n_frames, n_check = ((2_000, 500, 2, 200) if args.quick
-                                      else (1_000_000, 1_000_000, 50, 10_000))
+    n_sim, n_id, n_frames, n_check = (
+        (2_000, 500, 2, 200) if args.quick else (1_000_000, 1_000_000, 50, 10_000)
+    )
     device = jax.devices()[0]
     print(f"device: {device.platform} {device.device_kind}; quick={args.quick}")
     cfg = dataclasses.replace(PyramidConfig.v03(), colour_tolerances=None)

@@ -57,12 +57,23 @@ def _canonical(payload: dict[str, Any]) -> bytes:
     return json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()
 
 
-def chunk_payload(fingerprint: str, start: int, stop: int, counts: dict[str, int],
-                  histogram: np.ndarray, seconds: float) -> dict[str, Any]:
+def chunk_payload(
+    fingerprint: str,
+    start: int,
+    stop: int,
+    counts: dict[str, int],
+    histogram: np.ndarray,
+    seconds: float,
+) -> dict[str, Any]:
     """The JSON object of a chunk file, with its ``sha256``."""
-    body = dict(fingerprint=fingerprint, start=int(start), stop=int(stop),
-                counts={k: int(v) for k, v in counts.items()},
-                histogram=[int(x) for x in histogram], seconds=float(seconds))
+    body = dict(
+        fingerprint=fingerprint,
+        start=int(start),
+        stop=int(stop),
+        counts={k: int(v) for k, v in counts.items()},
+        histogram=[int(x) for x in histogram],
+        seconds=float(seconds),
+    )
     return body | {"sha256": hashlib.sha256(_canonical(body)).hexdigest()}
 
 
@@ -75,16 +86,20 @@ def _is_count(x: Any) -> bool:
     return isinstance(x, int) and not isinstance(x, bool) and x >= 0
 
 
-def load_chunk(path: Path, fingerprint: str, start: int, stop: int, count_keys: Sequence[str],
-               n_bins: int) -> tuple[dict[str, int], np.ndarray, float]:
+def load_chunk(
+    path: Path, fingerprint: str, start: int, stop: int, count_keys: Sequence[str], n_bins: int
+) -> tuple[dict[str, int], np.ndarray, float]:
     """(counts, histogram, seconds) of a chunk file, validated (module docstring).
 
     Raises:
         CheckpointError: naming ``path``, for any failed check.
     """
+
     def bad(reason: str) -> CheckpointError:
-        return CheckpointError(f"{path}: corrupt or foreign checkpoint chunk: {reason} "
-                               "(delete the file to recompute it)")
+        return CheckpointError(
+            f"{path}: corrupt or foreign checkpoint chunk: {reason} "
+            "(delete the file to recompute it)"
+        )
 
     try:
         data = json.loads(path.read_bytes())
@@ -109,22 +124,34 @@ def load_chunk(path: Path, fingerprint: str, start: int, stop: int, count_keys: 
         raise bad(f"counts {wrong} are not non-negative integers")
     if not isinstance(h, list) or len(h) != n_bins or not all(_is_count(x) for x in h):
         raise bad(f"histogram is not {n_bins} non-negative integers")
-    if isinstance(seconds, bool) or not isinstance(seconds, int | float) or \
-            not math.isfinite(seconds) or seconds < 0:
+    if (
+        isinstance(seconds, bool)
+        or not isinstance(seconds, int | float)
+        or not math.isfinite(seconds)
+        or seconds < 0
+    ):
         raise bad(f"seconds = {seconds!r}")
     statuses = sum(v for k, v in c.items() if k.startswith("status_"))
     checks = (
         (c["scenes"] == stop - start, "scenes differ from the chunk's range"),
-        (c["scenes"] == c["scored"] + c["truncated"] + c["overflow"],
-         "scenes != scored + truncated + overflow"),
+        (
+            c["scenes"] == c["scored"] + c["truncated"] + c["overflow"],
+            "scenes != scored + truncated + overflow",
+        ),
         (c["scored"] == statuses, "scored != sum of statuses"),
-        (c["status_identified"] == c["success"] + c["error_gt_1deg"] + c["attitude_nonfinite"],
-         "identified != success + error > 1 deg + non-finite"),
+        (
+            c["status_identified"] == c["success"] + c["error_gt_1deg"] + c["attitude_nonfinite"],
+            "identified != success + error > 1 deg + non-finite",
+        ),
         (c["error_gt_30deg"] <= c["error_gt_1deg"], "error > 30 deg exceeds error > 1 deg"),
-        (sum(h) == c["status_identified"] - c["attitude_nonfinite"],
-         "histogram total != identified scenes with a finite error"),
-        (c["stars_identified"] == c["stars_correct"] + c["stars_incorrect"],
-         "stars identified != correct + incorrect"),
+        (
+            sum(h) == c["status_identified"] - c["attitude_nonfinite"],
+            "histogram total != identified scenes with a finite error",
+        ),
+        (
+            c["stars_identified"] == c["stars_correct"] + c["stars_incorrect"],
+            "stars identified != correct + incorrect",
+        ),
     )
     for ok, reason in checks:
         if not ok:
@@ -150,10 +177,12 @@ def open_folder(out: Path, fingerprint: str, info: dict[str, Any]) -> dict[tuple
     if manifest.exists():
         old = read_manifest(manifest)
         if old.get("fingerprint") != fingerprint:
-            raise CheckpointError(f"{out} holds a Monte Carlo run with another setup or seed, "
-                                  f"or older code ({old.get('label', '')!r}, seed "
-                                  f"{old.get('seed')}); "
-                                  "use another folder or delete it")
+            raise CheckpointError(
+                f"{out} holds a Monte Carlo run with another setup or seed, "
+                f"or older code ({old.get('label', '')!r}, seed "
+                f"{old.get('seed')}); "
+                "use another folder or delete it"
+            )
     else:
         atomic_write(manifest, json.dumps(dict(fingerprint=fingerprint) | info))
     existing = {}
@@ -168,8 +197,9 @@ def chunk_name(start: int, stop: int) -> str:
     return f"chunk_{start:010d}_{stop:010d}.json"
 
 
-def plan(existing: dict[tuple[int, int], Path], n: int, chunk: int
-          ) -> list[tuple[int, int, Path | None]]:
+def plan(
+    existing: dict[tuple[int, int], Path], n: int, chunk: int
+) -> list[tuple[int, int, Path | None]]:
     """Non-overlapping cover of [0, n): chunks on disk where one starts at the current scene
     (the longest that ends ≤ n), else a new chunk up to the next multiple of ``chunk``, the
     next chunk on disk or n."""
@@ -203,8 +233,11 @@ def _imports(name: str, source: str, is_package: bool) -> set[str]:
         if isinstance(node, ast.Import):
             found.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
-            base = importlib.util.resolve_name("." * node.level + (node.module or ""), package) \
-                if node.level else node.module or ""
+            base = (
+                importlib.util.resolve_name("." * node.level + (node.module or ""), package)
+                if node.level
+                else node.module or ""
+            )
             found.add(base)
             found.update(f"{base}.{alias.name}" for alias in node.names)  # maybe submodules
     return {m for m in found if m.split(".")[0] in PROJECT_PACKAGES}
@@ -270,15 +303,16 @@ def folder_lock(folder: Path) -> Iterator[None]:
     try:
         fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
     except OSError as err:
-        raise CheckpointError(f"{path}: cannot open the checkpoint lock ({err.strerror})") \
-            from None
+        raise CheckpointError(f"{path}: cannot open the checkpoint lock ({err.strerror})") from None
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             owner = os.pread(fd, 64, 0).decode(errors="replace").strip() or "?"
-            raise CheckpointError(f"{folder} is in use by another Monte Carlo run (PID "
-                                  f"{owner}); wait for it or use another folder") from None
+            raise CheckpointError(
+                f"{folder} is in use by another Monte Carlo run (PID "
+                f"{owner}); wait for it or use another folder"
+            ) from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         yield

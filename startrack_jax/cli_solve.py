@@ -30,24 +30,45 @@ def current_epoch() -> float:
 
 def add_parser(sub) -> None:
     """The ``solve`` subcommand's arguments."""
-    p = sub.add_parser("solve", help="solve real frames: attitude, WCS (image -> stars -> "
-                       "identification -> verification -> refinement)",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "solve",
+        help="solve real frames: attitude, WCS (image -> stars -> "
+        "identification -> verification -> refinement)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("images", nargs="+", help="TIFF, PNG, JPEG or FITS frames")
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--fov", type=float, help="horizontal field of view [deg], roughly (±5 %%)")
-    g.add_argument("--fov-range", type=float, nargs=2, metavar=("LO", "HI"),
-                   help="horizontal field of view unknown within [LO, HI] deg")
+    g.add_argument(
+        "--fov-range",
+        type=float,
+        nargs=2,
+        metavar=("LO", "HI"),
+        help="horizontal field of view unknown within [LO, HI] deg",
+    )
     p.add_argument("--json", action="store_true", help="one JSON object per image per line")
     p.add_argument("--plot", metavar="DIR", help="write an overlay PNG per solved image here")
-    p.add_argument("--epoch", type=float, default=None,
-                   help="epoch of the frames [Julian yr] for proper motion (default: today)")
-    p.add_argument("--threshold", type=float, default=1e-9,
-                   help="accept only a false-match probability below this (default 1e-9)")
+    p.add_argument(
+        "--epoch",
+        type=float,
+        default=None,
+        help="epoch of the frames [Julian yr] for proper motion (default: today)",
+    )
+    p.add_argument(
+        "--threshold",
+        type=float,
+        default=1e-9,
+        help="accept only a false-match probability below this (default 1e-9)",
+    )
     p.add_argument("--cache", default=None, help="database cache folder, or 'none'")
-    p.add_argument("--extractor", choices=("mesh", "thesis"), default="mesh",
-                   help="star extraction: mesh background (real frames; default) or the "
-                   "thesis' flat-background extractor (§3.6.3)")
+    p.add_argument(
+        "--extractor",
+        choices=("mesh", "thesis"),
+        default="mesh",
+        help="star extraction: mesh background (real frames; default) or the "
+        "thesis' flat-background extractor (§3.6.3)",
+    )
 
 
 def _check(args) -> None:
@@ -89,37 +110,53 @@ def run(args) -> int:
             continue
         shape = frame.pixels.shape
         if shape not in databases:
-            kw = {"fov_deg": args.fov} if args.fov is not None else {
-                "fov_range_deg": tuple(args.fov_range)}
+            kw = (
+                {"fov_deg": args.fov}
+                if args.fov is not None
+                else {"fov_range_deg": tuple(args.fov_range)}
+            )
             databases[shape] = solver_databases(shape, epoch=epoch, cache_dir=cache, **kw)
-        solution = solve_image(frame.pixels, databases[shape], config, frame.saturation,
-                               args.extractor)
+        solution = solve_image(
+            frame.pixels, databases[shape], config, frame.saturation, args.extractor
+        )
         _print(args, name, solution)
         if args.plot is not None and solution.solved:
             from .solve.overlay import save_overlay
 
             out = Path(args.plot)
             out.mkdir(parents=True, exist_ok=True)
-            save_overlay(frame.pixels, solution, databases[shape], out / (Path(name).stem
-                                                                            + "_solution.png"))
+            save_overlay(
+                frame.pixels, solution, databases[shape], out / (Path(name).stem + "_solution.png")
+            )
     return 2 if failed else 0
 
 
 def _print(args, name: str, solution) -> None:
     if solution is None:
-        keys = ("ra_deg", "dec_deg", "roll_deg", "fov_deg", "n_matches",
-                "false_match_probability", "rmse_arcsec", "time_s")
+        keys = (
+            "ra_deg",
+            "dec_deg",
+            "roll_deg",
+            "fov_deg",
+            "n_matches",
+            "false_match_probability",
+            "rmse_arcsec",
+            "time_s",
+        )
         line = {"file": name, "status": "not_solved", **dict.fromkeys(keys)}
     else:
         line = solution.summary(name)
     if args.json:
         print(json.dumps(line), flush=True)
     elif line["status"] == "solved":
-        print(f"{name}: solved RA {line['ra_deg']:.4f} Dec {line['dec_deg']:.4f} roll "
-              f"{line['roll_deg']:.3f} deg, FOV {line['fov_deg']:.4f} deg, "
-              f"{line['n_matches']} stars, RMSE {line['rmse_arcsec']:.1f}\", false-match "
-              f"probability {line['false_match_probability']:.1e}, "
-              f"{1e3 * line['time_s']:.0f} ms", flush=True)
+        print(
+            f"{name}: solved RA {line['ra_deg']:.4f} Dec {line['dec_deg']:.4f} roll "
+            f"{line['roll_deg']:.3f} deg, FOV {line['fov_deg']:.4f} deg, "
+            f'{line["n_matches"]} stars, RMSE {line["rmse_arcsec"]:.1f}", false-match '
+            f"probability {line['false_match_probability']:.1e}, "
+            f"{1e3 * line['time_s']:.0f} ms",
+            flush=True,
+        )
     else:
         why = f" ({solution.reason})" if solution is not None and solution.reason else ""
         print(f"{name}: {line['status']}{why}", flush=True)

@@ -43,8 +43,9 @@ def atomic_writer(path: str | os.PathLike) -> Iterator[IO[bytes]]:
     """A binary file that replaces ``path`` atomically when the block ends without error (on
     an error the temporary file is removed and ``path`` is untouched)."""
     path = Path(path)
-    tmp = tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp",
-                                      delete=False)
+    tmp = tempfile.NamedTemporaryFile(
+        dir=path.parent, prefix=f".{path.name}.", suffix=".tmp", delete=False
+    )
     try:
         with tmp:
             yield tmp
@@ -68,8 +69,10 @@ def plain_name(name: str, what: str = "name") -> str:
     """``name`` if it is one plain file name (letters, digits, ``._+-``, not starting with a
     dot, at most 128 characters), else ``UsageError``."""
     if not isinstance(name, str) or not _NAME.fullmatch(name) or ".." in name:
-        raise UsageError(f"{what} {name!r} must be a plain file name (letters, digits, '._+-', "
-                         "no '/', '..' or absolute path)")
+        raise UsageError(
+            f"{what} {name!r} must be a plain file name (letters, digits, '._+-', "
+            "no '/', '..' or absolute path)"
+        )
     return name
 
 
@@ -78,13 +81,17 @@ def under(root: str | os.PathLike, relative: str, what: str = "path") -> Path:
     (after resolving ``..`` and symlinks)."""
     rel = Path(relative)
     if not relative or rel.is_absolute() or rel.drive or ".." in rel.parts:
-        raise UsageError(f"{what} {relative!r} must be a relative path inside the output "
-                         f"folder {str(root)!r} (no absolute path, no '..')")
+        raise UsageError(
+            f"{what} {relative!r} must be a relative path inside the output "
+            f"folder {str(root)!r} (no absolute path, no '..')"
+        )
     base = Path(root).resolve()
     target = (base / rel).resolve()
     if not target.is_relative_to(base):
-        raise UsageError(f"{what} {relative!r} leaves the output folder {str(root)!r} "
-                         f"(it resolves to {str(target)!r})")
+        raise UsageError(
+            f"{what} {relative!r} leaves the output folder {str(root)!r} "
+            f"(it resolves to {str(target)!r})"
+        )
     return Path(root) / rel
 
 
@@ -97,6 +104,7 @@ def writable_dir(path: str | os.PathLike, what: str = "--out") -> Path:
         with tempfile.NamedTemporaryFile(dir=path, prefix=".write-probe.", delete=True):
             pass
     except OSError as err:
-        raise UsageError(f"cannot write to {what} folder {str(path)!r}: "
-                         f"{err.strerror or err}") from None
+        raise UsageError(
+            f"cannot write to {what} folder {str(path)!r}: {err.strerror or err}"
+        ) from None
     return path

@@ -30,8 +30,9 @@ def _timed(run: Callable, setup: Any, key: Any, start: int, stop: int):
     return counts, hist, time.perf_counter() - t0
 
 
-def chunk_results(run: Callable, setup: Any, key: Any, ranges: Sequence[tuple[int, int]],
-                  client: Any = None) -> Iterator[tuple[tuple[int, int], tuple]]:
+def chunk_results(
+    run: Callable, setup: Any, key: Any, ranges: Sequence[tuple[int, int]], client: Any = None
+) -> Iterator[tuple[tuple[int, int], tuple]]:
     """Run ``run(setup, key, start, stop)`` for every range (module docstring)."""
     if client is None:
         for start, stop in ranges:
@@ -42,8 +43,7 @@ def chunk_results(run: Callable, setup: Any, key: Any, ranges: Sequence[tuple[in
     if not ranges:
         return
     remote = client.scatter(setup, broadcast=True)
-    futures = {client.submit(_timed, run, remote, key, s, e, pure=False): (s, e)
-               for s, e in ranges}
+    futures = {client.submit(_timed, run, remote, key, s, e, pure=False): (s, e) for s, e in ranges}
     try:
         for future in as_completed(futures):
             yield futures[future], future.result()
@@ -62,16 +62,21 @@ def client_for(scheduler: str | None = None, workers: int | None = None):
     try:
         from distributed import Client, LocalCluster
     except ImportError:
-        raise UsageError("--scheduler/--workers need dask.distributed: pip install "
-                         "'startrack-jax[dist]'") from None
+        raise UsageError(
+            "--scheduler/--workers need dask.distributed: pip install 'startrack-jax[dist]'"
+        ) from None
     if scheduler:
         with Client(scheduler) as client:
             yield client
         return
     if not isinstance(workers, int) or workers < 1:
         raise UsageError(f"--workers must be a positive integer, got {workers!r}")
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+    with (
+        LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
         yield client
 
 

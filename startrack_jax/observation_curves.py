@@ -58,6 +58,15 @@ class ObservationCurves(eqx.Module):
             f(self.magnitude_bias),
         )
 
+    def with_centroid_scale(self, scale: float) -> ObservationCurves:
+        """These curves with the centroid σ (floor included) multiplied by ``scale``; detection
+        and magnitude noise unchanged. ``scale`` = 1 returns ``self`` (bit-for-bit)."""
+        if not (math.isfinite(scale) and scale > 0):
+            raise ValueError(f"centroid noise scale must be finite and > 0, got {scale!r}")
+        if scale == 1.0:
+            return self
+        return eqx.tree_at(lambda c: c.centroid_sigma_px, self, self.centroid_sigma_px * scale)
+
     @classmethod
     def from_table(
         cls,

@@ -27,6 +27,7 @@ scenes in cache-sized sub-batches, two independent ones per step so that both co
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -66,7 +67,10 @@ class FalseStars:
 
 @dataclass(frozen=True)
 class ObservationConfig:
-    """Static configuration of the simulator (changes compiled shapes or branches).
+    """Configuration of the simulator. Every field but ``m_offset`` is static (it changes
+    compiled shapes or branches); ``m_offset`` is traced, so a sweep over it with one
+    ``SkyIndex`` compiles once (build the index at the sweep's most sensitive m_offset: its
+    ``p_min`` cut depends on it).
 
     Attributes:
         fov_deg: full width of the square FOV [deg] (thesis: 25.457).
@@ -170,10 +174,11 @@ def build_sky_index(
 # --- one scene ----------------------------------------------------------------------------------
 
 
-def _star_tables(index: SkyIndex, curves: ObservationCurves, config: ObservationConfig):
+def _star_tables(index: SkyIndex, curves: ObservationCurves, m_offset: Array):
     """Per-star rows gathered by the kernel: (x, y, z, p_detect) and (m, σ_c, σ_m, bias, x, y, z,
-    colours…); the curves are evaluated once per batch instead of once per scene."""
-    p, s_c, s_m, bias = curves.at(index.magnitudes - config.m_offset)
+    colours…); the curves are evaluated once per batch instead of once per scene, at the
+    traced ``m_offset`` (§4.4)."""
+    p, s_c, s_m, bias = curves.at(index.magnitudes - m_offset)
     return (
         jnp.concatenate([index.vectors, p[:, None]], 1),
         jnp.concatenate(
@@ -292,11 +297,11 @@ def _scenes(kd, attitudes, cells, index: SkyIndex, tables, config: ObservationCo
 
 
 @eqx.filter_jit
-def _simulate_batch(index, curves, config, key, start, n, attitudes):
+def _simulate_batch(index, curves, config, m_offset, key, start, n, attitudes):
     keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(start + jnp.arange(n))
     if attitudes is None:
         attitudes = jax.vmap(lambda k: random_rotations(jax.random.fold_in(k, 7), 1)[0])(keys)
-    tables = _star_tables(index, curves, config)
+    tables = _star_tables(index, curves, m_offset)
     cells = jax.vmap(lambda a: cell_of(a[2], index.grid))(attitudes)
     out = xc.map_batches(
         lambda k, a, c: _scenes(k, a, c, index, tables, config),
@@ -351,21 +356,14 @@ def simulate(
         raise UsageError(f"attitudes must have shape ({n_scenes}, 3, 3), got {np.shape(attitudes)}")
     n_scenes, start = int(n_scenes), int(start)
     curves = config.curves or default_curves()
-    static_cfg = ObservationConfig(
-        config.fov_deg,
-        config.resolution,
-        config.m_offset,
-        config.n_max,
-        config.in_fov_max,
-        config.order,
-        config.n_brightest,
-        config.false_stars,
-        None,
-    )
+    # m_offset is traced (a sweep over it compiles once) and the curves are an argument of their
+    # own: the static part is the rest, replace() keeping every other field
+    static_cfg = dataclasses.replace(config, m_offset=0.0, curves=None)
     return _simulate_batch(
         index,
         curves,
         static_cfg,
+        jnp.asarray(config.m_offset, jnp.float64),
         key,
         jnp.asarray(start),
         n_scenes,

@@ -59,6 +59,7 @@ def thesis_setup(
     false_stars: ob.FalseStars | None = None,
     block: int = 100,
     curves: str = "analytic",
+    centroid_noise_scale: float = 1.0,
     identifier: Callable[..., Any] = identify,
 ) -> MonteCarloSetup:
     """The §5.4.2 configuration: merged Hipparcos-2 (PROC_CAT, 0.05°), observation catalogue
@@ -73,6 +74,9 @@ def thesis_setup(
             thesis ran none, §5.4.11.3); ``false_stars`` gives the full model instead.
         curves: observation curves by name (``named_curves``: "analytic", or "image"
             for the curves measured on rendered STAR-1000 frames).
+        centroid_noise_scale: factor on the curves' centroid σ only (not detection, not the
+            magnitude noise); 1 keeps them as they are. The Tables 5.3–5.9 configs set the
+            value calibrated on Table 5.3's mean attitude error (issue 12 item 4).
         identifier: as ``MonteCarloSetup.identifier``.
     """
     pyramid = PyramidConfig.v01() if pyramid is None else pyramid
@@ -88,7 +92,7 @@ def thesis_setup(
         m_offset=m_offset,
         order=order,
         false_stars=fs,
-        curves=named_curves(curves),
+        curves=named_curves(curves).with_centroid_scale(float(centroid_noise_scale)),
     )
     colours = (("B", "V"), ("V", "I"))
     index = ob.build_sky_index(observed, cfg, colours=colours)
@@ -99,6 +103,7 @@ def thesis_setup(
     label = (
         f"thesis §5.4.2: merged HIP2 V<={observation_limit:g} observed, "
         f"V<={identification_limit:g} identified, order={order}, curves={curves}"
+        + (f", centroid σ ×{centroid_noise_scale:g}" if centroid_noise_scale != 1.0 else "")
     )
     return MonteCarloSetup(
         index, cfg, database, pyramid, id_map, block=block, label=label, identifier=identifier

@@ -52,11 +52,18 @@ class CameraGeometry(eqx.Module):
     k1: Float[Array, ""]
     k2: Float[Array, ""]
 
-    def __init__(self, width: int, height: int, focal_px: ArrayLike, cx: ArrayLike | None = None,
-                 cy: ArrayLike | None = None, k1: ArrayLike = 0.0, k2: ArrayLike = 0.0):
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        focal_px: ArrayLike,
+        cx: ArrayLike | None = None,
+        cy: ArrayLike | None = None,
+        k1: ArrayLike = 0.0,
+        k2: ArrayLike = 0.0,
+    ):
         if int(width) != width or int(height) != height or width < 1 or height < 1:
-            raise ValueError(f"width and height must be positive integers, got {width} x "
-                             f"{height}")
+            raise ValueError(f"width and height must be positive integers, got {width} x {height}")
         self.width, self.height = int(width), int(height)
         self.focal_px = jnp.asarray(focal_px, jnp.float64)
         self.cx = jnp.asarray((width - 1) / 2 if cx is None else cx, jnp.float64)
@@ -80,8 +87,7 @@ class CameraGeometry(eqx.Module):
     @property
     def diagonal_fov_deg(self) -> Float[Array, ""]:
         """Angle [deg] between the rays of two opposite image corners (pinhole)."""
-        return jnp.degrees(2 * jnp.arctan(math.hypot(self.width, self.height) / 2
-                                          / self.focal_px))
+        return jnp.degrees(2 * jnp.arctan(math.hypot(self.width, self.height) / 2 / self.focal_px))
 
 
 def _radial(g: CameraGeometry, rho2: Array) -> Array:
@@ -98,8 +104,9 @@ def pixel_to_vector(g: CameraGeometry, xy: Float[ArrayLike, "... 2"]) -> Float[A
     return t / jnp.linalg.norm(t, axis=-1, keepdims=True)
 
 
-def vector_to_pixel(g: CameraGeometry, vectors: Float[ArrayLike, "... 3"]
-                    ) -> tuple[Float[Array, "... 2"], Bool[Array, "..."]]:
+def vector_to_pixel(
+    g: CameraGeometry, vectors: Float[ArrayLike, "... 3"]
+) -> tuple[Float[Array, "... 2"], Bool[Array, "..."]]:
     """Measured pixel positions (x, y) of tracker-frame vectors and whether each is in front
     of the camera (z > 0; positions of the others are meaningless but finite).
 
@@ -123,14 +130,20 @@ def vector_to_pixel(g: CameraGeometry, vectors: Float[ArrayLike, "... 3"]
     return jnp.stack([x, y], axis=-1), front
 
 
-def project(g: CameraGeometry, attitude: Float[ArrayLike, "3 3"],
-            catalog_vectors: Float[ArrayLike, "n 3"]) -> tuple[Array, Array]:
+def project(
+    g: CameraGeometry, attitude: Float[ArrayLike, "3 3"], catalog_vectors: Float[ArrayLike, "n 3"]
+) -> tuple[Array, Array]:
     """Pixel positions ``(n, 2)`` of catalogue unit vectors seen at ``attitude`` and whether
     each falls in front of the camera and inside the image (centres within the pixel area)."""
     t = jnp.asarray(catalog_vectors, jnp.float64) @ jnp.asarray(attitude, jnp.float64).T
     xy, front = vector_to_pixel(g, t)
-    inside = (front & (xy[..., 0] >= -0.5) & (xy[..., 0] <= g.width - 0.5)
-              & (xy[..., 1] >= -0.5) & (xy[..., 1] <= g.height - 0.5))
+    inside = (
+        front
+        & (xy[..., 0] >= -0.5)
+        & (xy[..., 0] <= g.width - 0.5)
+        & (xy[..., 1] >= -0.5)
+        & (xy[..., 1] <= g.height - 0.5)
+    )
     return xy, inside
 
 

@@ -9,6 +9,8 @@ that is a module, else ``x``, the package's ``__init__`` when ``x`` is a package
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -150,3 +152,11 @@ def test_layers():
             ):
                 bad.append((m, t))  # the library never imports the application layer
     assert bad == []
+
+
+def test_ruff_check_and_format_are_clean():
+    """The lint and format gates of the style guide, run by the suite (so by CI)."""
+    ruff = [sys.executable, "-m", "ruff"]
+    for args in (["check", "."], ["format", "--check", "."]):
+        run = subprocess.run(ruff + args, cwd=ROOT, capture_output=True, text=True)
+        assert run.returncode == 0, f"ruff {' '.join(args)}:\n{run.stdout}{run.stderr}"

@@ -10,8 +10,18 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_device_check_quick(tmp_path):
-    run = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "device_check.py"), "--quick",
-                          "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    run = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "device_check.py"),
+            "--quick",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert run.returncode == 0, run.stderr[-2000:]
     out = json.loads((tmp_path / "device_check.json").read_text())
     assert out["outcomes_equal_cpu"] is True

@@ -5,13 +5,13 @@ from .gaia_bundle import load_gaia_bundle as load_gaia_bundle
 from .hipparcos2 import load_hipparcos2 as load_hipparcos2
 from .hipparcos_main import load_hipparcos_main as load_hipparcos_main
 from .hp_to_v import v_from_hp as v_from_hp
-from .prepare import INSTRUMENTAL_BAND as INSTRUMENTAL_BAND
 from .prepare import MergeStatistics as MergeStatistics
-from .prepare import instrumental_magnitude as instrumental_magnitude
 from .prepare import merge_close_stars as merge_close_stars
 from .prepare import prepare_catalog as prepare_catalog
-from .prepare import propagate_proper_motion as propagate_proper_motion
-from .prepare import read_catalog as read_catalog
+from .readcat import INSTRUMENTAL_BAND as INSTRUMENTAL_BAND
+from .readcat import instrumental_magnitude as instrumental_magnitude
+from .readcat import propagate_proper_motion as propagate_proper_motion
+from .readcat import read_catalog as read_catalog
 from .registry import catalog_chunks as catalog_chunks
 from .star_counts import star_count_fit as star_count_fit
 from .star_counts import table_3_1 as table_3_1

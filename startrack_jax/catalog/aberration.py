@@ -15,8 +15,11 @@ from jaxtyping import Array, ArrayLike, Float
 SPEED_OF_LIGHT = 299_792_458.0  # c [m/s], exact (app. B.1.1)
 
 
-def aberrate(unit_vectors: Float[ArrayLike, "... 3"], velocity_m_s: Float[ArrayLike, "... 3"],
-             exact: bool = True) -> Float[Array, "... 3"]:
+def aberrate(
+    unit_vectors: Float[ArrayLike, "... 3"],
+    velocity_m_s: Float[ArrayLike, "... 3"],
+    exact: bool = True,
+) -> Float[Array, "... 3"]:
     """Apparent directions R′ of catalogue directions R for an observer moving at v.
 
     ``exact=True`` is Rindler's relativistic aberration, Eq. (B.2),

@@ -95,7 +95,7 @@ def number(text: str, label: str) -> float:
 
 def cut(record: str, first: int, last: int) -> str:
     """Bytes ``first``–``last`` of a record (1-based, inclusive, as in a CDS ReadMe)."""
-    return record[first - 1:last]
+    return record[first - 1 : last]
 
 
 def cut_numbers(record: str, layout: Sequence[tuple[str, int, int]]) -> tuple[float, ...]:
@@ -128,8 +128,9 @@ def as_paths(paths: str | Path | Iterable[str | Path]) -> list[Path]:
     return [Path(p) for p in paths]
 
 
-def first_violation(columns: Mapping[str, np.ndarray], limits: Mapping[str, Limit]
-                    ) -> tuple[int, str] | None:
+def first_violation(
+    columns: Mapping[str, np.ndarray], limits: Mapping[str, Limit]
+) -> tuple[int, str] | None:
     """``(row, message)`` of the first value outside its column's limit, or None."""
     first: tuple[int, str] | None = None
     for name, lim in limits.items():
@@ -140,8 +141,10 @@ def first_violation(columns: Mapping[str, np.ndarray], limits: Mapping[str, Limi
         rows = np.flatnonzero(bad)
         if rows.size and (first is None or rows[0] < first[0]):
             kind = "an integer in" if lim.integer else "in"
-            first = (int(rows[0]), f"field {name} = {col[rows[0]]!r} is not {kind} "
-                                   f"[{lim.lo:g}, {lim.hi:g}]")
+            first = (
+                int(rows[0]),
+                f"field {name} = {col[rows[0]]!r} is not {kind} [{lim.lo:g}, {lim.hi:g}]",
+            )
     return first
 
 
@@ -155,19 +158,27 @@ def _records(paths: Iterable[Path]) -> Iterator[tuple[Path, int, str]]:
                     try:
                         line = raw.decode("ascii")
                     except UnicodeDecodeError as err:
-                        raise CatalogError(f"{path}:{lineno}: non-ASCII byte "
-                                           f"{raw[err.start]:#04x} at byte {err.start + 1} "
-                                           "(catalogues are ASCII)") from None
+                        raise CatalogError(
+                            f"{path}:{lineno}: non-ASCII byte "
+                            f"{raw[err.start]:#04x} at byte {err.start + 1} "
+                            "(catalogues are ASCII)"
+                        ) from None
                     record = line.rstrip("\r\n")
                     if record.strip():
                         yield path, lineno, record
             except (EOFError, gzip.BadGzipFile, zlib.error) as err:
-                raise CatalogError(f"{path}: truncated or corrupt gzip file after line "
-                                   f"{lineno} ({err})") from None
+                raise CatalogError(
+                    f"{path}: truncated or corrupt gzip file after line {lineno} ({err})"
+                ) from None
 
 
-def parse_chunks(paths: Iterable[Path], parse: Parser, names: Sequence[str], chunk_rows: int,
-                 limits: Mapping[str, Limit] | None = None) -> Iterator[dict[str, np.ndarray]]:
+def parse_chunks(
+    paths: Iterable[Path],
+    parse: Parser,
+    names: Sequence[str],
+    chunk_rows: int,
+    limits: Mapping[str, Limit] | None = None,
+) -> Iterator[dict[str, np.ndarray]]:
     """Stream the records of ``paths`` through ``parse`` into chunks of at most ``chunk_rows``.
 
     ``parse`` returns one float per name, or None to skip the record. Each chunk maps every

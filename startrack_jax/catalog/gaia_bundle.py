@@ -22,8 +22,16 @@ from .fixed_width import DEC_DEG, MAGNITUDE, PROPER_MOTION, RA_DEG, CatalogError
 from .table import MAS, StarTable
 
 GAIA_DR3_EPOCH = 2016.0
-_RECORD = np.dtype([("source_id", "<i8"), ("ra", "<f8"), ("dec", "<f8"), ("g", "<f4"),
-                    ("pmra", "<f4"), ("pmdec", "<f4")])
+_RECORD = np.dtype(
+    [
+        ("source_id", "<i8"),
+        ("ra", "<f8"),
+        ("dec", "<f8"),
+        ("g", "<f4"),
+        ("pmra", "<f4"),
+        ("pmdec", "<f4"),
+    ]
+)
 _HEADER = 16
 _LIMITS = dict(ra=RA_DEG, dec=DEC_DEG, g=MAGNITUDE, pmra=PROPER_MOTION, pmdec=PROPER_MOTION)
 
@@ -48,21 +56,29 @@ def load_gaia_bundle(path: str | Path | None = None) -> StarTable:
     if version != 1:
         raise CatalogError(f"{path}: unsupported bundle version {version}")
     if len(raw) != _HEADER + n * _RECORD.itemsize:
-        raise CatalogError(f"{path}: header says {n} records but the file holds "
-                         f"{(len(raw) - _HEADER) / _RECORD.itemsize:g}")
+        raise CatalogError(
+            f"{path}: header says {n} records but the file holds "
+            f"{(len(raw) - _HEADER) / _RECORD.itemsize:g}"
+        )
     rec = np.frombuffer(raw, _RECORD, n, _HEADER)
     columns = {name: rec[name].astype(float) for name in _LIMITS}
     for name, col in columns.items():  # NaN passes first_violation (blank); here it is an error
         col[np.isnan(col)] = np.inf
     bad = first_violation(columns, _LIMITS)
     if bad is not None:
-        raise CatalogError(f"{path}: record {bad[0]} (source_id {rec['source_id'][bad[0]]}): "
-                           f"{bad[1]}")
+        raise CatalogError(
+            f"{path}: record {bad[0]} (source_id {rec['source_id'][bad[0]]}): {bad[1]}"
+        )
     nan = np.full(n, np.nan)
     return StarTable(
-        catalog="gaia", ids=rec["source_id"].astype(np.int64),
-        ra=np.deg2rad(rec["ra"]), dec=np.deg2rad(rec["dec"]), epoch=GAIA_DR3_EPOCH,
-        pm_ra=rec["pmra"].astype(float) * MAS, pm_dec=rec["pmdec"].astype(float) * MAS,
-        parallax=nan, magnitudes={"G": rec["g"].astype(float)},
+        catalog="gaia",
+        ids=rec["source_id"].astype(np.int64),
+        ra=np.deg2rad(rec["ra"]),
+        dec=np.deg2rad(rec["dec"]),
+        epoch=GAIA_DR3_EPOCH,
+        pm_ra=rec["pmra"].astype(float) * MAS,
+        pm_dec=rec["pmdec"].astype(float) * MAS,
+        parallax=nan,
+        magnitudes={"G": rec["g"].astype(float)},
         flags={"from_hipparcos": rec["source_id"] < 0},
     )

@@ -34,15 +34,36 @@ HIPPARCOS_EPOCH = 1991.25
 
 # (name, first byte, last byte), 1-based inclusive, from the I/311 ReadMe
 _COLUMNS = (
-    ("hip", 1, 6), ("sn", 8, 10), ("nc", 14, 14), ("ra", 16, 28), ("dec", 30, 42),
-    ("plx", 44, 50), ("pm_ra", 52, 59), ("pm_dec", 61, 68), ("hp", 130, 136),
-    ("e_hp", 138, 143), ("b_v", 153, 158), ("e_b_v", 160, 164), ("v_i", 166, 171),
+    ("hip", 1, 6),
+    ("sn", 8, 10),
+    ("nc", 14, 14),
+    ("ra", 16, 28),
+    ("dec", 30, 42),
+    ("plx", 44, 50),
+    ("pm_ra", 52, 59),
+    ("pm_dec", 61, 68),
+    ("hp", 130, 136),
+    ("e_hp", 138, 143),
+    ("b_v", 153, 158),
+    ("e_b_v", 160, 164),
+    ("v_i", 166, 171),
 )
 _NAMES = tuple(name for name, _, _ in _COLUMNS)
-_LIMITS = dict(hip=Limit(1, 999_999, integer=True), sn=Limit(0, 999, integer=True),
-               nc=Limit(0, 9, integer=True), ra=RA_RAD, dec=DEC_RAD, plx=PARALLAX,
-               pm_ra=PROPER_MOTION, pm_dec=PROPER_MOTION, hp=MAGNITUDE, e_hp=MAGNITUDE_ERROR,
-               b_v=COLOUR, e_b_v=MAGNITUDE_ERROR, v_i=COLOUR)
+_LIMITS = dict(
+    hip=Limit(1, 999_999, integer=True),
+    sn=Limit(0, 999, integer=True),
+    nc=Limit(0, 9, integer=True),
+    ra=RA_RAD,
+    dec=DEC_RAD,
+    plx=PARALLAX,
+    pm_ra=PROPER_MOTION,
+    pm_dec=PROPER_MOTION,
+    hp=MAGNITUDE,
+    e_hp=MAGNITUDE_ERROR,
+    b_v=COLOUR,
+    e_b_v=MAGNITUDE_ERROR,
+    v_i=COLOUR,
+)
 _MIN_LENGTH = 171
 _CHUNK_ROWS = 200_000  # more than the 117 955 published records: one chunk
 
@@ -75,8 +96,13 @@ def load_hipparcos2(path: str | Path | None = None) -> StarTable:
     c = {name: np.concatenate([chunk[name] for chunk in chunks]) for name in _NAMES}
     v, outside = v_from_hp(c["hp"], c["b_v"])
     return StarTable(
-        catalog="hip2", ids=c["hip"].astype(np.int64), ra=c["ra"], dec=c["dec"],
-        epoch=HIPPARCOS_EPOCH, pm_ra=c["pm_ra"] * MAS, pm_dec=c["pm_dec"] * MAS,
+        catalog="hip2",
+        ids=c["hip"].astype(np.int64),
+        ra=c["ra"],
+        dec=c["dec"],
+        epoch=HIPPARCOS_EPOCH,
+        pm_ra=c["pm_ra"] * MAS,
+        pm_dec=c["pm_dec"] * MAS,
         parallax=c["plx"] * MAS,
         magnitudes={"Hp": c["hp"], "V": v},
         magnitude_errors={"Hp": c["e_hp"]},

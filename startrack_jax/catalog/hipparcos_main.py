@@ -42,17 +42,45 @@ from .table import MAS, StarTable
 _FIELDS = 78  # H0..H77
 # (column, H field) read as numbers
 _NUMERIC = (
-    ("hip", 1), ("v", 5), ("ra", 8), ("dec", 9), ("plx", 11), ("pm_ra", 12), ("pm_dec", 13),
-    ("bt", 32), ("e_bt", 33), ("vt", 34), ("e_vt", 35), ("b_v", 37), ("e_b_v", 38),
-    ("v_i", 40), ("e_v_i", 41), ("hp", 44), ("e_hp", 45),
+    ("hip", 1),
+    ("v", 5),
+    ("ra", 8),
+    ("dec", 9),
+    ("plx", 11),
+    ("pm_ra", 12),
+    ("pm_dec", 13),
+    ("bt", 32),
+    ("e_bt", 33),
+    ("vt", 34),
+    ("e_vt", 35),
+    ("b_v", 37),
+    ("e_b_v", 38),
+    ("v_i", 40),
+    ("e_v_i", 41),
+    ("hp", 44),
+    ("e_hp", 45),
 )
 _CCDM, _MULT_FLAG = 55, 59
 _NAMES = tuple(name for name, _ in _NUMERIC) + ("multiple",)
-_LIMITS = dict(hip=Limit(1, 999_999, integer=True), v=MAGNITUDE, ra=RA_DEG, dec=DEC_DEG,
-               plx=PARALLAX, pm_ra=PROPER_MOTION, pm_dec=PROPER_MOTION, bt=MAGNITUDE,
-               e_bt=MAGNITUDE_ERROR, vt=MAGNITUDE, e_vt=MAGNITUDE_ERROR, b_v=COLOUR,
-               e_b_v=MAGNITUDE_ERROR, v_i=COLOUR, e_v_i=MAGNITUDE_ERROR, hp=MAGNITUDE,
-               e_hp=MAGNITUDE_ERROR)
+_LIMITS = dict(
+    hip=Limit(1, 999_999, integer=True),
+    v=MAGNITUDE,
+    ra=RA_DEG,
+    dec=DEC_DEG,
+    plx=PARALLAX,
+    pm_ra=PROPER_MOTION,
+    pm_dec=PROPER_MOTION,
+    bt=MAGNITUDE,
+    e_bt=MAGNITUDE_ERROR,
+    vt=MAGNITUDE,
+    e_vt=MAGNITUDE_ERROR,
+    b_v=COLOUR,
+    e_b_v=MAGNITUDE_ERROR,
+    v_i=COLOUR,
+    e_v_i=MAGNITUDE_ERROR,
+    hp=MAGNITUDE,
+    e_hp=MAGNITUDE_ERROR,
+)
 _CHUNK_ROWS = 200_000  # more than the 118 218 published records: one chunk
 
 
@@ -79,9 +107,14 @@ def load_hipparcos_main(path: str | Path) -> StarTable:
         raise ValueError(f"{path}: no records with a position")
     c = {name: np.concatenate([chunk[name] for chunk in chunks]) for name in _NAMES}
     return StarTable(
-        catalog="hip_main", ids=c["hip"].astype(np.int64), ra=np.radians(c["ra"]),
-        dec=np.radians(c["dec"]), epoch=HIPPARCOS_EPOCH, pm_ra=c["pm_ra"] * MAS,
-        pm_dec=c["pm_dec"] * MAS, parallax=c["plx"] * MAS,
+        catalog="hip_main",
+        ids=c["hip"].astype(np.int64),
+        ra=np.radians(c["ra"]),
+        dec=np.radians(c["dec"]),
+        epoch=HIPPARCOS_EPOCH,
+        pm_ra=c["pm_ra"] * MAS,
+        pm_dec=c["pm_dec"] * MAS,
+        parallax=c["plx"] * MAS,
         magnitudes={"V": c["v"], "BT": c["bt"], "VT": c["vt"], "Hp": c["hp"]},
         magnitude_errors={"BT": c["e_bt"], "VT": c["e_vt"], "Hp": c["e_hp"]},
         colours={("B", "V"): c["b_v"], ("V", "I"): c["v_i"]},

@@ -1,9 +1,5 @@
-"""Catalogue preparation: READCAT and PROC_CAT (thesis §4.2–4.3, app. B.1.3–B.1.4), as functions
-of ``StarTable``.
-
-READCAT (§4.2.1, ``read_catalog``): drop binary/multiple entries on request, propagate positions
-to the mission epoch with the proper motions (app. B.1.3), add the instrumental magnitude of
-Eq. (4.1) as band ``"mi"`` and cut at a limiting visual magnitude. PROC_CAT (§4.2.2,
+"""Catalogue preparation: PROC_CAT (thesis §4.2.2–4.3, app. B.1.4) and the READCAT + PROC_CAT
+chain, as functions of ``StarTable`` (READCAT itself, §4.2.1: ``readcat.py``). PROC_CAT (§4.2.2,
 ``merge_close_stars``): replace stars closer than the merge radius (0.05° in the thesis) by
 their photometric centre, Eq. (4.2)–(4.3) = Eq. (B.3)–(B.4), pass after pass until nothing
 merges (Fig. 4.3), then sort by magnitude. ``prepare_catalog`` merges the whole catalogue before
@@ -18,118 +14,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .readcat import INSTRUMENTAL_BAND, readcat_steps
 from .table import StarTable
+from .tangent import proper_motion_vectors, ra_dec, tangent_components
 
-INSTRUMENTAL_BAND = "mi"  # band name of m_i, Eq. (4.1) (two letters: fits the storage header)
 COLOUR_OPTIONS = ("a", "b")  # §4.3; option c) is b) with one band for all (``merge_close_stars``)
-
-
-# ---------------------------------------------------------------------------------------------
-# READCAT (§4.2.1)
-
-
-def _tangent_basis(ra: np.ndarray, dec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit vectors towards increasing α (p) and δ (q) at (α, δ), each ``(n, 3)``."""
-    sa, ca, sd, cd = np.sin(ra), np.cos(ra), np.sin(dec), np.cos(dec)
-    p = np.stack([-sa, ca, np.zeros_like(ra)], axis=1)
-    q = np.stack([-sd * ca, -sd * sa, cd], axis=1)
-    return p, q
-
-
-def _ra_dec(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(α in [0, 2π], δ) [rad] of vectors ``(n, 3)`` (Eq. 4.4–4.6 inverted)."""
-    ra = np.mod(np.arctan2(u[:, 1], u[:, 0]), 2.0 * np.pi)
-    return ra, np.arctan2(u[:, 2], np.hypot(u[:, 0], u[:, 1]))
-
-
-def _proper_motion_vectors(table: StarTable) -> np.ndarray:
-    """Proper motion as tangent vectors μ_α* p + μ_δ q [rad/yr], ``(n, 3)``, NaN if not given."""
-    p, q = _tangent_basis(table.ra, table.dec)
-    return table.pm_ra[:, None] * p + table.pm_dec[:, None] * q
-
-
-def _tangent_components(mu: np.ndarray, u: np.ndarray, ra: np.ndarray,
-                        dec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(μ_α*, μ_δ) of the part of ``mu`` perpendicular to the unit vectors ``u`` at (α, δ)."""
-    mu = mu - np.sum(mu * u, axis=1, keepdims=True) * u
-    p, q = _tangent_basis(ra, dec)
-    return np.sum(mu * p, axis=1), np.sum(mu * q, axis=1)
-
-
-def propagate_proper_motion(table: StarTable, epoch: float) -> StarTable:
-    """Positions, proper motions and parallaxes at Julian ``epoch`` (app. B.1.3).
-
-    Rigorous space motion with zero radial velocity (``StarTable`` carries none): the star moves
-    on a straight line at constant velocity, so its direction at Δt = epoch − table.epoch is
-    u(Δt) = (u₀ + Δt μ)/s, s = ‖u₀ + Δt μ‖, with μ = μ_α* p + μ_δ q the proper motion as a tangent
-    vector [rad/yr]. The distance grows by s, so the parallax becomes ϖ/s and the proper motion
-    (μ − (μ·u)u)/s, resolved on the local (α, δ) axes at the new position. The direction does not
-    depend on the parallax, which may be missing. Stars with NaN proper motion keep their
-    position, proper motion and parallax (only the table's epoch changes).
-    """
-    dt = float(epoch) - table.epoch
-    moving = np.isfinite(table.pm_ra) & np.isfinite(table.pm_dec)
-    mu = _proper_motion_vectors(table)
-    w = table.unit_vectors() + dt * mu
-    s = np.linalg.norm(w, axis=1)
-    u = w / s[:, None]
-    ra, dec = _ra_dec(u)
-    pm_ra, pm_dec = _tangent_components(mu / s[:, None], u, ra, dec)
-    keep = lambda new, old: np.where(moving, new, old)  # noqa: E731
-    return replace(
-        table, epoch=float(epoch), ra=keep(ra, table.ra), dec=keep(dec, table.dec),
-        pm_ra=keep(pm_ra, table.pm_ra), pm_dec=keep(pm_dec, table.pm_dec),
-        parallax=keep(table.parallax / s, table.parallax),
-    )
-
-
-def instrumental_magnitude(table: StarTable, k_bv: float = 0.0, k_vi: float = 0.0) -> np.ndarray:
-    """m_i = m_V + k_bv (B − V) + k_vi (V − I) [mag], Eq. (4.1).
-
-    A term with a zero factor is left out, so with the thesis' k_bv = k_vi = 0 m_i is V even
-    where a colour is missing.
-    """
-    m = np.array(table.magnitude("V"), dtype=np.float64)
-    if k_bv:
-        m = m + k_bv * table.colour("B", "V")
-    if k_vi:
-        m = m + k_vi * table.colour("V", "I")
-    return m
-
-
-def _readcat_steps(table: StarTable, epoch: float | None, exclude_multiple: bool, k_bv: float,
-                   k_vi: float) -> StarTable:
-    """READCAT without the magnitude cut: multiple-star flags, epoch, Eq. (4.1)."""
-    if exclude_multiple:
-        if "multiple" not in table.flags:
-            raise KeyError(f"{table.catalog} has no 'multiple' flag; flags {sorted(table.flags)}")
-        table = table.select(~table.flags["multiple"])
-    if epoch is not None:
-        table = propagate_proper_motion(table, epoch)
-    mi = instrumental_magnitude(table, k_bv, k_vi)
-    return replace(table, magnitudes={**table.magnitudes, INSTRUMENTAL_BAND: mi})
-
-
-def read_catalog(table: StarTable, magnitude_limit: float, epoch: float | None = None,
-                 exclude_multiple: bool = False, k_bv: float = 0.0, k_vi: float = 0.0,
-                 limit_band: str = "V") -> StarTable:
-    """READCAT (§4.2.1): the stars of ``table`` a star tracker catalogue starts from.
-
-    Args:
-        table: the source catalogue (Hipparcos in the thesis).
-        magnitude_limit: stars fainter than this in ``limit_band`` (or without a magnitude
-            there) are dropped.
-        epoch: mission epoch [Julian year] to propagate positions to (``propagate_proper_motion``);
-            None keeps the catalogue epoch.
-        exclude_multiple: drop entries flagged ``multiple`` (binary/multiple systems).
-        k_bv, k_vi: factors of Eq. (4.1); m_i is added as band ``INSTRUMENTAL_BAND`` ("mi").
-        limit_band: band of the cut; the thesis cuts in visual magnitude V.
-
-    Returns:
-        The selected stars in catalogue order (PROC_CAT sorts them).
-    """
-    table = _readcat_steps(table, epoch, exclude_multiple, k_bv, k_vi)
-    return table.select(table.magnitude(limit_band) <= magnitude_limit)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -181,8 +70,13 @@ def _group_sum(label: np.ndarray, n_groups: int, values: np.ndarray) -> np.ndarr
     """Sums of ``values`` (``(n,)`` or ``(n, k)``) over the rows of each group."""
     if values.ndim == 1:
         return np.bincount(label, weights=values, minlength=n_groups)
-    return np.stack([np.bincount(label, weights=values[:, j], minlength=n_groups)
-                     for j in range(values.shape[1])], axis=1)
+    return np.stack(
+        [
+            np.bincount(label, weights=values[:, j], minlength=n_groups)
+            for j in range(values.shape[1])
+        ],
+        axis=1,
+    )
 
 
 def _effective_weights(weights: np.ndarray, label: np.ndarray, n_groups: int) -> np.ndarray:
@@ -191,8 +85,7 @@ def _effective_weights(weights: np.ndarray, label: np.ndarray, n_groups: int) ->
     return np.where(total[label] > 0.0, weights, 1.0)
 
 
-def _centres(unit: np.ndarray, weights: np.ndarray, label: np.ndarray,
-             n_groups: int) -> np.ndarray:
+def _centres(unit: np.ndarray, weights: np.ndarray, label: np.ndarray, n_groups: int) -> np.ndarray:
     """Photometric centres R_sum/‖R_sum‖, R_sum = Σ b_i R_i, Eq. (B.3)–(B.4), ``(g, 3)``."""
     w = _effective_weights(weights, label, n_groups)
     r_sum = _group_sum(label, n_groups, w[:, None] * unit)
@@ -219,15 +112,16 @@ def _merge_pass(pairs: np.ndarray, brightness: np.ndarray) -> np.ndarray:
         if taken[pivot]:
             continue
         taken[pivot] = True
-        near = dst[indptr[pivot]:indptr[pivot + 1]]
+        near = dst[indptr[pivot] : indptr[pivot + 1]]
         near = near[~taken[near]]
         taken[near] = True
         parent[near] = pivot
     return parent
 
 
-def _find_groups(unit: np.ndarray, weights: np.ndarray,
-                 radius_deg: float) -> tuple[np.ndarray, int]:
+def _find_groups(
+    unit: np.ndarray, weights: np.ndarray, radius_deg: float
+) -> tuple[np.ndarray, int]:
     """Group label of every star after PROC_CAT passes until nothing merges, and the number of
     passes that merged. Distances are chords 2 sin(θ/2) between unit vectors (k-d tree)."""
     chord = 2.0 * np.sin(np.radians(radius_deg) / 2.0)
@@ -246,8 +140,9 @@ def _find_groups(unit: np.ndarray, weights: np.ndarray,
         brightness = _group_sum(label, n_groups, weights)
 
 
-def _combined_magnitude(mags: np.ndarray, label: np.ndarray, n_groups: int,
-                        use: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _combined_magnitude(
+    mags: np.ndarray, label: np.ndarray, n_groups: int, use: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(−2.5 log10 Σ 10^(−0.4 m), Σ flux) over each group's members with a finite magnitude
     (and ``use``); NaN where a group has none."""
     flux = _flux(mags)
@@ -258,8 +153,9 @@ def _combined_magnitude(mags: np.ndarray, label: np.ndarray, n_groups: int,
     return np.where(has, m, np.nan), total
 
 
-def _combined_error(errors: np.ndarray, flux: np.ndarray, total: np.ndarray, label: np.ndarray,
-                    n_groups: int) -> np.ndarray:
+def _combined_error(
+    errors: np.ndarray, flux: np.ndarray, total: np.ndarray, label: np.ndarray, n_groups: int
+) -> np.ndarray:
     """Error of a combined magnitude or colour: √(Σ (b_i σ_i)²)/Σ b_i, first order."""
     term = flux * errors
     ok = np.isfinite(term)
@@ -282,31 +178,33 @@ def _combine(table: StarTable, label: np.ndarray, weights: np.ndarray) -> StarTa
     unit = table.unit_vectors()
     w = _effective_weights(weights, label, n_groups)
     centre = _centres(unit, weights, label, n_groups)
-    ra, dec = _ra_dec(centre)
+    ra, dec = ra_dec(centre)
 
-    mu = _proper_motion_vectors(table)
+    mu = proper_motion_vectors(table)
     has_pm = np.all(np.isfinite(mu), axis=1)
     mu_sum = _group_sum(label, n_groups, np.where(has_pm[:, None], w[:, None] * mu, 0.0))
     r_sum = _group_sum(label, n_groups, np.where(has_pm[:, None], w[:, None] * unit, 0.0))
     r_norm = np.linalg.norm(r_sum, axis=1, keepdims=True)
     any_pm = r_norm[:, 0] > 0
-    mu_c = np.where(any_pm[:, None], mu_sum / np.where(any_pm, r_norm[:, 0], 1.0)[:, None],
-                    np.nan)
-    pm_ra, pm_dec = _tangent_components(mu_c, centre, ra, dec)
+    mu_c = np.where(any_pm[:, None], mu_sum / np.where(any_pm, r_norm[:, 0], 1.0)[:, None], np.nan)
+    pm_ra, pm_dec = tangent_components(mu_c, centre, ra, dec)
 
     has_plx = np.isfinite(table.parallax)
     plx_w = _group_sum(label, n_groups, np.where(has_plx, w, 0.0))
     plx_sum = _group_sum(label, n_groups, np.where(has_plx, w * table.parallax, 0.0))
     plx = np.where(plx_w > 0, plx_sum / np.where(plx_w > 0, plx_w, 1.0), np.nan)
 
-    magnitudes = {band: pick(_combined_magnitude(mags, label, n_groups)[0], mags)
-                  for band, mags in table.magnitudes.items()}
+    magnitudes = {
+        band: pick(_combined_magnitude(mags, label, n_groups)[0], mags)
+        for band, mags in table.magnitudes.items()
+    }
     magnitude_errors = {}
     for band, err in table.magnitude_errors.items():
         mags = _band_magnitude(table, band)
         _, total = _combined_magnitude(mags, label, n_groups)
-        magnitude_errors[band] = pick(_combined_error(err, _flux(mags), total, label, n_groups),
-                                      err)
+        magnitude_errors[band] = pick(
+            _combined_error(err, _flux(mags), total, label, n_groups), err
+        )
 
     colours, colour_errors = {}, {}
     for (b1, b2), colour in table.colours.items():
@@ -321,24 +219,38 @@ def _combine(table: StarTable, label: np.ndarray, weights: np.ndarray) -> StarTa
             m_moved, t_moved = (m1, t1) if b2 in table.magnitudes else (m2, t2)
             flux = np.where(both, _flux(m_moved), np.nan)
             colour_errors[(b1, b2)] = pick(
-                _combined_error(err, flux, t_moved, label, n_groups), err)
+                _combined_error(err, flux, t_moved, label, n_groups), err
+            )
 
-    flags = {name: pick(_group_sum(label, n_groups, f.astype(np.float64)) > 0, f)
-             for name, f in table.flags.items()}
+    flags = {
+        name: pick(_group_sum(label, n_groups, f.astype(np.float64)) > 0, f)
+        for name, f in table.flags.items()
+    }
     flags["merged"] = multi | (flags["merged"] if "merged" in flags else False)
 
     out = table.select(first)
     return replace(
-        out, ra=pick(ra, table.ra), dec=pick(dec, table.dec), pm_ra=pick(pm_ra, table.pm_ra),
-        pm_dec=pick(pm_dec, table.pm_dec), parallax=pick(plx, table.parallax),
-        magnitudes=magnitudes, magnitude_errors=magnitude_errors, colours=colours,
-        colour_errors=colour_errors, flags=flags,
+        out,
+        ra=pick(ra, table.ra),
+        dec=pick(dec, table.dec),
+        pm_ra=pick(pm_ra, table.pm_ra),
+        pm_dec=pick(pm_dec, table.pm_dec),
+        parallax=pick(plx, table.parallax),
+        magnitudes=magnitudes,
+        magnitude_errors=magnitude_errors,
+        colours=colours,
+        colour_errors=colour_errors,
+        flags=flags,
     )
 
 
-def merge_close_stars(table: StarTable, radius_deg: float = 0.05, colour_option: str = "b",
-                      band: str = "V", bands: tuple[str, ...] = ("B", "V", "I"),
-                      ) -> tuple[StarTable, MergeStatistics]:
+def merge_close_stars(
+    table: StarTable,
+    radius_deg: float = 0.05,
+    colour_option: str = "b",
+    band: str = "V",
+    bands: tuple[str, ...] = ("B", "V", "I"),
+) -> tuple[StarTable, MergeStatistics]:
     """PROC_CAT (§4.2.2): merge stars closer than ``radius_deg`` into photometric centres.
 
     A pass takes pivots brightest first; each pivot and the not yet merged stars within the
@@ -395,18 +307,28 @@ def merge_close_stars(table: StarTable, radius_deg: float = 0.05, colour_option:
     merged = _combine(table, label, weights)
     size = np.bincount(label)
     stats = MergeStatistics(
-        input_stars=n, output_stars=len(size), stars_merged=int(size[size > 1].sum()),
-        groups_merged=int(np.sum(size > 1)), iterations=iterations,
+        input_stars=n,
+        output_stars=len(size),
+        stars_merged=int(size[size > 1].sum()),
+        groups_merged=int(np.sum(size > 1)),
+        iterations=iterations,
         largest_group=int(size.max()),
     )
     return merged.select(np.argsort(_band_magnitude(merged, band), kind="stable")), stats
 
 
-def prepare_catalog(table: StarTable, magnitude_limit: float, radius_deg: float = 0.05,
-                    epoch: float | None = None, exclude_multiple: bool = False,
-                    k_bv: float = 0.0, k_vi: float = 0.0, colour_option: str = "b",
-                    bands: tuple[str, ...] = ("B", "V", "I"), limit_band: str = "V",
-                    ) -> tuple[StarTable, MergeStatistics]:
+def prepare_catalog(
+    table: StarTable,
+    magnitude_limit: float,
+    radius_deg: float = 0.05,
+    epoch: float | None = None,
+    exclude_multiple: bool = False,
+    k_bv: float = 0.0,
+    k_vi: float = 0.0,
+    colour_option: str = "b",
+    bands: tuple[str, ...] = ("B", "V", "I"),
+    limit_band: str = "V",
+) -> tuple[StarTable, MergeStatistics]:
     """READCAT then PROC_CAT on the whole catalogue, then the magnitude cut (§4.2.1).
 
     Multiple-star flags, epoch and Eq. (4.1) as in ``read_catalog``; merging
@@ -415,6 +337,6 @@ def prepare_catalog(table: StarTable, magnitude_limit: float, radius_deg: float 
     than ``magnitude_limit`` in ``limit_band`` (combined magnitudes) are dropped. The statistics
     are those of the merge, over the whole catalogue.
     """
-    table = _readcat_steps(table, epoch, exclude_multiple, k_bv, k_vi)
+    table = readcat_steps(table, epoch, exclude_multiple, k_bv, k_vi)
     merged, stats = merge_close_stars(table, radius_deg, colour_option, INSTRUMENTAL_BAND, bands)
     return merged.select(merged.magnitude(limit_band) <= magnitude_limit), stats

@@ -84,8 +84,16 @@ MAGIC = b"SCAT"
 VERSION = 1
 HEADER_FORMAT = "<4sBBHIId8s2s2s2s2s2sHI"
 HEADER_SIZE = struct.calcsize(HEADER_FORMAT)  # 48
-MONO_RECORD = np.dtype([("flags", "u1"), ("chksum", "u1"), ("mag", "<i2"), ("id", "<u4"),
-                        ("ra", "<u4"), ("codec", "<u4")])
+MONO_RECORD = np.dtype(
+    [
+        ("flags", "u1"),
+        ("chksum", "u1"),
+        ("mag", "<i2"),
+        ("id", "<u4"),
+        ("ra", "<u4"),
+        ("codec", "<u4"),
+    ]
+)
 COLOUR_RECORD = np.dtype(MONO_RECORD.descr + [("colour1", "<i2"), ("colour2", "<i2")])
 FLAG_BITS = {"merged": 0x01, "multiple": 0x02}
 
@@ -143,8 +151,9 @@ def _to_millimag(values: np.ndarray, what: str) -> np.ndarray:
     missing = np.isnan(values)
     bad = ~missing & ~(np.abs(code) <= MILLIMAG_LIMIT)
     if np.any(bad):
-        raise ValueError(f"{what}: {np.count_nonzero(bad)} values outside ±30 mag, e.g. "
-                         f"{values[bad][0]}")
+        raise ValueError(
+            f"{what}: {np.count_nonzero(bad)} values outside ±30 mag, e.g. {values[bad][0]}"
+        )
     return np.where(missing, MISSING_MILLIMAG, code).astype(np.int16)
 
 
@@ -155,9 +164,13 @@ def _from_millimag(code: np.ndarray, what: str) -> np.ndarray:
     return np.where(missing, np.nan, code / 1000.0)
 
 
-def write_storage_catalog(table: StarTable, path: str | os.PathLike, colour: bool = False,
-                          magnitude: str = "V",
-                          colours: Sequence[tuple[str, str]] = (("B", "V"), ("V", "I"))) -> None:
+def write_storage_catalog(
+    table: StarTable,
+    path: str | os.PathLike,
+    colour: bool = False,
+    magnitude: str = "V",
+    colours: Sequence[tuple[str, str]] = (("B", "V"), ("V", "I")),
+) -> None:
     """Write ``table`` as a storage catalogue (module docstring; thesis app. D).
 
     Args:
@@ -203,8 +216,18 @@ def write_storage_catalog(table: StarTable, path: str | os.PathLike, colour: boo
     rec["chksum"] = _record_crc8(rec.view(np.uint8).reshape(len(rec), dtype.itemsize))
 
     body = rec.tobytes()
-    head = struct.pack(HEADER_FORMAT[:-1], MAGIC, VERSION, int(colour), dtype.itemsize, len(rec),
-                       zlib.crc32(body), float(table.epoch), *names, 0)
+    head = struct.pack(
+        HEADER_FORMAT[:-1],
+        MAGIC,
+        VERSION,
+        int(colour),
+        dtype.itemsize,
+        len(rec),
+        zlib.crc32(body),
+        float(table.epoch),
+        *names,
+        0,
+    )
     # atomic (unique temporary file + os.replace): a kill mid-write never leaves a stub where
     # the old catalogue was
     atomic_write(path, head + struct.pack("<I", zlib.crc32(head)) + body)
@@ -224,11 +247,12 @@ def read_storage_catalog(path: str | os.PathLike) -> StarTable:
     if len(data) < HEADER_SIZE:
         raise ValueError(f"{path}: {len(data)} bytes, shorter than the {HEADER_SIZE}-byte header")
     (magic, version, fmt, size, n, body_crc, epoch, catalog, band, *rest) = struct.unpack(
-        HEADER_FORMAT, data[:HEADER_SIZE])
+        HEADER_FORMAT, data[:HEADER_SIZE]
+    )
     colour_bands, reserved, head_crc = rest[:4], rest[4], rest[5]
     if magic != MAGIC:
         raise ValueError(f"{path}: not a storage catalogue (magic {magic!r})")
-    if head_crc != zlib.crc32(data[:HEADER_SIZE - 4]):
+    if head_crc != zlib.crc32(data[: HEADER_SIZE - 4]):
         raise ValueError(f"{path}: header checksum mismatch")
     if version != VERSION or fmt not in (0, 1) or reserved != 0:
         raise ValueError(f"{path}: unsupported header (version {version}, format {fmt})")
@@ -236,8 +260,10 @@ def read_storage_catalog(path: str | os.PathLike) -> StarTable:
     if size != dtype.itemsize:
         raise ValueError(f"{path}: record size {size} for format {fmt}")
     if len(data) != HEADER_SIZE + n * size:
-        raise ValueError(f"{path}: {len(data)} bytes, expected {HEADER_SIZE + n * size} for "
-                         f"{n} records (truncated or trailing bytes)")
+        raise ValueError(
+            f"{path}: {len(data)} bytes, expected {HEADER_SIZE + n * size} for "
+            f"{n} records (truncated or trailing bytes)"
+        )
     body = data[HEADER_SIZE:]
     raw = np.frombuffer(body, np.uint8).reshape(n, size)
     rec = np.frombuffer(body, dtype)
@@ -256,13 +282,21 @@ def read_storage_catalog(path: str | os.PathLike) -> StarTable:
     if not band or (not all(names) if fmt else any(names)):
         raise ValueError(f"{path}: band names {band!r}, {names} do not fit format {fmt}")
     pairs = [(names[0], names[1]), (names[2], names[3])] if fmt else []
-    colours = {pair: _from_millimag(rec[field], f"{path}: {pair[0]}-{pair[1]}")
-               for pair, field in zip(pairs, ("colour1", "colour2"))}
+    colours = {
+        pair: _from_millimag(rec[field], f"{path}: {pair[0]}-{pair[1]}")
+        for pair, field in zip(pairs, ("colour1", "colour2"))
+    }
     nan = np.full(n, np.nan)
     return StarTable(
-        catalog=catalog, ids=rec["id"].astype(np.int64), ra=rec["ra"] * RA_QUANTUM,
-        dec=np.pi / 2 - rec["codec"] * CODEC_QUANTUM, epoch=epoch, pm_ra=nan, pm_dec=nan.copy(),
-        parallax=nan.copy(), magnitudes={band: _from_millimag(rec["mag"], f"{path}: {band}")},
+        catalog=catalog,
+        ids=rec["id"].astype(np.int64),
+        ra=rec["ra"] * RA_QUANTUM,
+        dec=np.pi / 2 - rec["codec"] * CODEC_QUANTUM,
+        epoch=epoch,
+        pm_ra=nan,
+        pm_dec=nan.copy(),
+        parallax=nan.copy(),
+        magnitudes={band: _from_millimag(rec["mag"], f"{path}: {band}")},
         colours=colours,
         flags={name: (rec["flags"] & bit) != 0 for name, bit in FLAG_BITS.items()},
     )
@@ -297,16 +331,19 @@ class WorkingCatalog:
         shapes = {"vectors": (n, 3), "magnitudes": (n,), "colours": (n, len(self.colour_bands))}
         for name, shape in shapes.items():
             if np.shape(getattr(self, name)) != shape:
-                raise ValueError(f"{name} has shape {np.shape(getattr(self, name))}, "
-                                 f"expected {shape}")
+                raise ValueError(
+                    f"{name} has shape {np.shape(getattr(self, name))}, expected {shape}"
+                )
 
     def __len__(self) -> int:
         return len(self.ids)
 
 
-def working_catalog(table_or_storage: StarTable | str | os.PathLike,
-                    magnitude: str | None = None,
-                    colours: Sequence[tuple[str, str]] | None = None) -> WorkingCatalog:
+def working_catalog(
+    table_or_storage: StarTable | str | os.PathLike,
+    magnitude: str | None = None,
+    colours: Sequence[tuple[str, str]] | None = None,
+) -> WorkingCatalog:
     """The working catalogue of a ``StarTable`` or of a storage catalogue file, in its order.
 
     Args:
@@ -327,10 +364,14 @@ def working_catalog(table_or_storage: StarTable | str | os.PathLike,
     pairs = tuple(table.colours) if colours is None else tuple(tuple(p) for p in colours)
     n = len(table)
     return WorkingCatalog(
-        catalog=table.catalog, epoch=float(table.epoch),
-        ids=np.asarray(table.ids, dtype=np.int64), vectors=table.unit_vectors(),
-        band=magnitude, magnitudes=np.asarray(table.magnitude(magnitude), dtype=np.float64),
+        catalog=table.catalog,
+        epoch=float(table.epoch),
+        ids=np.asarray(table.ids, dtype=np.int64),
+        vectors=table.unit_vectors(),
+        band=magnitude,
+        magnitudes=np.asarray(table.magnitude(magnitude), dtype=np.float64),
         colour_bands=pairs,
         colours=np.stack([table.colour(*p) for p in pairs], axis=1).astype(np.float64)
-        if pairs else np.empty((n, 0)),
+        if pairs
+        else np.empty((n, 0)),
     )

@@ -54,8 +54,16 @@ _RA, _DEC, _PH_QUAL, _CC_FLG = 0, 1, 18, 21
 # (band, magnitude field, error field); ph_qual holds one letter per band in this order
 _BANDS = (("J", 6, 8), ("H", 10, 12), ("Ks", 14, 16))
 _NAMES = ("ra", "dec", "J", "e_J", "H", "e_H", "Ks", "e_Ks", "ph_qual_A_all", "cc_clean")
-_LIMITS = dict(ra=RA_DEG, dec=DEC_DEG, J=MAGNITUDE, e_J=MAGNITUDE_ERROR, H=MAGNITUDE,
-               e_H=MAGNITUDE_ERROR, Ks=MAGNITUDE, e_Ks=MAGNITUDE_ERROR)
+_LIMITS = dict(
+    ra=RA_DEG,
+    dec=DEC_DEG,
+    J=MAGNITUDE,
+    e_J=MAGNITUDE_ERROR,
+    H=MAGNITUDE,
+    e_H=MAGNITUDE_ERROR,
+    Ks=MAGNITUDE,
+    e_Ks=MAGNITUDE_ERROR,
+)
 
 
 def _parse(record: str) -> tuple[float, ...]:
@@ -68,12 +76,13 @@ def _parse(record: str) -> tuple[float, ...]:
     for i, (band, mag, err) in enumerate(_BANDS):
         m = number(fields[mag], f"{band} magnitude")
         e = number(fields[err], f"{band} msigcom")
-        photometry += [np.nan if ph_qual[i:i + 1] == "U" else m, e]
+        photometry += [np.nan if ph_qual[i : i + 1] == "U" else m, e]
     return (ra, dec, *photometry, ph_qual == "AAA", fields[_CC_FLG].strip() == "000")
 
 
-def iter_2mass(paths: str | Path | Iterable[str | Path],
-               chunk_rows: int = 1_000_000) -> Iterator[StarTable]:
+def iter_2mass(
+    paths: str | Path | Iterable[str | Path], chunk_rows: int = 1_000_000
+) -> Iterator[StarTable]:
     """Stream PSC files (gzip or plain) as ``StarTable`` chunks of exactly ``chunk_rows`` rows
     (the last may be shorter); chunks run across file boundaries.
 
@@ -89,9 +98,14 @@ def iter_2mass(paths: str | Path | Iterable[str | Path],
         n = len(c["ra"])
         nan = np.full(n, np.nan)
         yield StarTable(
-            catalog="2mass", ids=np.arange(start, start + n, dtype=np.int64),
-            ra=np.radians(c["ra"]), dec=np.radians(c["dec"]), epoch=TWOMASS_EPOCH,
-            pm_ra=nan, pm_dec=nan.copy(), parallax=nan.copy(),
+            catalog="2mass",
+            ids=np.arange(start, start + n, dtype=np.int64),
+            ra=np.radians(c["ra"]),
+            dec=np.radians(c["dec"]),
+            epoch=TWOMASS_EPOCH,
+            pm_ra=nan,
+            pm_dec=nan.copy(),
+            parallax=nan.copy(),
             magnitudes={band: c[band] for band, _, _ in _BANDS},
             magnitude_errors={band: c[f"e_{band}"] for band, _, _ in _BANDS},
             flags={"ph_qual_A_all": c["ph_qual_A_all"] > 0.5, "cc_clean": c["cc_clean"] > 0.5},

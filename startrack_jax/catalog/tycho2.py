@@ -60,28 +60,97 @@ TYCHO2_EPOCH = 2000.0
 # (label, first byte, last byte), 1-based inclusive, from the I/259 ReadMe
 _TYC = (("TYC1", 1, 4), ("TYC2", 6, 10), ("TYC3", 12, 12))  # same bytes in both files
 _MAIN_LENGTH = 206
-_MAIN_SEPARATORS = (13, 15, 28, 41, 49, 57, 61, 65, 70, 75, 83, 91, 94, 98, 102, 106, 110, 117,
-                    123, 130, 136, 140, 142, 152, 165, 178, 183, 188, 194, 200, 202)
+_MAIN_SEPARATORS = (
+    13,
+    15,
+    28,
+    41,
+    49,
+    57,
+    61,
+    65,
+    70,
+    75,
+    83,
+    91,
+    94,
+    98,
+    102,
+    106,
+    110,
+    117,
+    123,
+    130,
+    136,
+    140,
+    142,
+    152,
+    165,
+    178,
+    183,
+    188,
+    194,
+    200,
+    202,
+)
 _MAIN_PFLAG = 14
 _MAIN_MEAN = (("mRAdeg", 16, 27), ("mDEdeg", 29, 40))
 _MAIN_OBSERVED = (("RAdeg", 153, 164), ("DEdeg", 166, 177), ("EpRA-1990", 179, 182))
-_MAIN_REST = (("pmRA", 42, 48), ("pmDE", 50, 56), ("BTmag", 111, 116), ("e_BTmag", 118, 122),
-              ("VTmag", 124, 129), ("e_VTmag", 131, 135))
+_MAIN_REST = (
+    ("pmRA", 42, 48),
+    ("pmDE", 50, 56),
+    ("BTmag", 111, 116),
+    ("e_BTmag", 118, 122),
+    ("VTmag", 124, 129),
+    ("e_VTmag", 131, 135),
+)
 _SUPPL_LENGTH = 122
 _SUPPL_SEPARATORS = (13, 15, 28, 41, 49, 57, 63, 69, 75, 81, 83, 90, 96, 103, 109, 113, 115)
 _SUPPL_MFLAG = 82
-_SUPPL_REST = (("RAdeg", 16, 27), ("DEdeg", 29, 40), ("pmRA", 42, 48), ("pmDE", 50, 56),
-               ("BTmag", 84, 89), ("e_BTmag", 91, 95), ("VTmag", 97, 102), ("e_VTmag", 104, 108))
+_SUPPL_REST = (
+    ("RAdeg", 16, 27),
+    ("DEdeg", 29, 40),
+    ("pmRA", 42, 48),
+    ("pmDE", 50, 56),
+    ("BTmag", 84, 89),
+    ("e_BTmag", 91, 95),
+    ("VTmag", 97, 102),
+    ("e_VTmag", 104, 108),
+)
 
-_NAMES = ("tyc1", "tyc2", "tyc3", "ra", "dec", "epoch", "pm_ra", "pm_dec", "bt", "e_bt", "vt",
-          "e_vt", "hp", "supplement")
+_NAMES = (
+    "tyc1",
+    "tyc2",
+    "tyc3",
+    "ra",
+    "dec",
+    "epoch",
+    "pm_ra",
+    "pm_dec",
+    "bt",
+    "e_bt",
+    "vt",
+    "e_vt",
+    "hp",
+    "supplement",
+)
 # TYC1 1–9537, TYC2 1–12121, TYC3 1–4 (I/259 ReadMe); epoch: 1990 + EpRA-1990 (0.8–2.3 yr) or
 # a catalogue epoch
-_LIMITS = dict(tyc1=Limit(1, 9999, integer=True), tyc2=Limit(1, 99999, integer=True),
-               tyc3=Limit(1, 9, integer=True), ra=RA_DEG, dec=DEC_DEG,
-               epoch=Limit(1985.0, 2000.0), pm_ra=PROPER_MOTION, pm_dec=PROPER_MOTION,
-               bt=MAGNITUDE, e_bt=MAGNITUDE_ERROR, vt=MAGNITUDE, e_vt=MAGNITUDE_ERROR,
-               hp=MAGNITUDE)
+_LIMITS = dict(
+    tyc1=Limit(1, 9999, integer=True),
+    tyc2=Limit(1, 99999, integer=True),
+    tyc3=Limit(1, 9, integer=True),
+    ra=RA_DEG,
+    dec=DEC_DEG,
+    epoch=Limit(1985.0, 2000.0),
+    pm_ra=PROPER_MOTION,
+    pm_dec=PROPER_MOTION,
+    bt=MAGNITUDE,
+    e_bt=MAGNITUDE_ERROR,
+    vt=MAGNITUDE,
+    e_vt=MAGNITUDE_ERROR,
+    hp=MAGNITUDE,
+)
 
 
 def _tyc(record: str) -> tuple[float, ...]:
@@ -124,8 +193,9 @@ def _parse_supplement(record: str) -> tuple[float, ...]:
     return (*tyc, ra, dec, HIPPARCOS_EPOCH, pm_ra, pm_dec, bt, e_bt, vt, e_vt, hp, 1.0)
 
 
-def _move(ra: np.ndarray, dec: np.ndarray, pm_ra: np.ndarray, pm_dec: np.ndarray,
-          dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _move(
+    ra: np.ndarray, dec: np.ndarray, pm_ra: np.ndarray, pm_dec: np.ndarray, dt: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Positions [rad] moved ``dt`` years along their proper motions [rad/yr]: the unit vector
     travels in the tangent plane and is renormalised (no parallax or radial velocity, which
     changes positions by far less than 1 mas over the 8.75 yr used here)."""
@@ -141,20 +211,28 @@ def _table(c: dict[str, np.ndarray]) -> StarTable:
     pm_ra, pm_dec = c["pm_ra"] * MAS, c["pm_dec"] * MAS
     off_epoch = c["epoch"] != TYCHO2_EPOCH
     move = off_epoch & np.isfinite(pm_ra) & np.isfinite(pm_dec)
-    ra[move], dec[move] = _move(ra[move], dec[move], pm_ra[move], pm_dec[move],
-                                TYCHO2_EPOCH - c["epoch"][move])
+    ra[move], dec[move] = _move(
+        ra[move], dec[move], pm_ra[move], pm_dec[move], TYCHO2_EPOCH - c["epoch"][move]
+    )
     tyc1, tyc2, tyc3 = (c[k].astype(np.int64) for k in ("tyc1", "tyc2", "tyc3"))
     return StarTable(
-        catalog="tycho2", ids=tyc1 * 1_000_000 + tyc2 * 10 + tyc3, ra=ra, dec=dec,
-        epoch=TYCHO2_EPOCH, pm_ra=pm_ra, pm_dec=pm_dec, parallax=np.full(len(ra), np.nan),
+        catalog="tycho2",
+        ids=tyc1 * 1_000_000 + tyc2 * 10 + tyc3,
+        ra=ra,
+        dec=dec,
+        epoch=TYCHO2_EPOCH,
+        pm_ra=pm_ra,
+        pm_dec=pm_dec,
+        parallax=np.full(len(ra), np.nan),
         magnitudes={"BT": c["bt"], "VT": c["vt"], "Hp": c["hp"]},
         magnitude_errors={"BT": c["e_bt"], "VT": c["e_vt"]},
         flags={"observed_epoch": off_epoch & ~move, "supplement": c["supplement"] > 0.5},
     )
 
 
-def iter_tycho2(path: str | Path | Iterable[str | Path],
-                chunk_rows: int = 100_000) -> Iterator[StarTable]:
+def iter_tycho2(
+    path: str | Path | Iterable[str | Path], chunk_rows: int = 100_000
+) -> Iterator[StarTable]:
     """Stream the Tycho-2 main catalogue as ``StarTable`` chunks of at most ``chunk_rows``.
 
     Args:
@@ -171,16 +249,16 @@ def iter_tycho2(path: str | Path | Iterable[str | Path],
         yield _table(chunk)
 
 
-def load_tycho2(path: str | Path | Iterable[str | Path],
-                supplement: str | Path | None = None) -> StarTable:
+def load_tycho2(
+    path: str | Path | Iterable[str | Path], supplement: str | Path | None = None
+) -> StarTable:
     """Read the Tycho-2 main catalogue (and ``suppl_1.dat`` if given) into one ``StarTable``.
 
     See the module docstring for the epoch policy and ``iter_tycho2`` for the errors.
     """
     tables = list(iter_tycho2(path))
     if supplement is not None:
-        chunks = parse_chunks([Path(supplement)], _parse_supplement, _NAMES, 100_000,
-                              _LIMITS)
+        chunks = parse_chunks([Path(supplement)], _parse_supplement, _NAMES, 100_000, _LIMITS)
         tables += [_table(chunk) for chunk in chunks]
     if not tables:
         raise CatalogError(f"{path}: no records")

@@ -1,6 +1,17 @@
 """Experiment runners, by config ``kind``: parameter dataclass and function(params, seed)."""
 
-from . import bound, catalogue, montecarlo, photometry, sensor, sensor_processing, starid, tracking, trust
+from . import (
+    bound,
+    catalogue,
+    montecarlo,
+    photometry,
+    sensor,
+    sensor_processing,
+    starid,
+    sweeps,
+    tracking,
+    trust,
+)
 
 RUNNERS = {
     "passband_curves": (photometry.PassbandCurves, photometry.run_passband_curves),
@@ -20,16 +31,22 @@ RUNNERS = {
     "kernel_metrics": (starid.KernelMetrics, starid.run_kernel_metrics),
     "kvector_size_timing": (starid.KvectorSizeTiming, starid.run_kvector_size_timing),
     "feature_reductions": (starid.FeatureReductions, starid.run_feature_reductions),
-    "identification_accuracy": (starid.IdentificationAccuracy,
-                                starid.run_identification_accuracy),
+    "identification_accuracy": (starid.IdentificationAccuracy, starid.run_identification_accuracy),
     "pyramid_monte_carlo": (montecarlo.PyramidMonteCarlo, montecarlo.run_pyramid_monte_carlo),
-    "column_bias_figure": (sensor_processing.ColumnBiasFigure,
-                           sensor_processing.run_column_bias_figure),
-    "column_bias_sweep": (sensor_processing.ColumnBiasSweep,
-                          sensor_processing.run_column_bias_sweep),
-    "observation_model_from_images": (sensor.ImageObservationModel,
-                                      sensor.run_image_observation_model),
+    "column_bias_figure": (
+        sensor_processing.ColumnBiasFigure,
+        sensor_processing.run_column_bias_figure,
+    ),
+    "column_bias_sweep": (
+        sensor_processing.ColumnBiasSweep,
+        sensor_processing.run_column_bias_sweep,
+    ),
+    "observation_model_from_images": (
+        sensor.ImageObservationModel,
+        sensor.run_image_observation_model,
+    ),
     "night_test": (sensor.NightTest, sensor.run_night_test),
     "false_match_calibration": (trust.FalseMatchCalibration, trust.run_false_match_calibration),
     "tracking_sequences": (tracking.TrackingSequences, tracking.run_tracking_sequences),
+    "configuration_sweep": (sweeps.ConfigurationSweep, sweeps.run_configuration_sweep),
 }

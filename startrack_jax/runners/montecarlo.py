@@ -41,6 +41,8 @@ class PyramidMonteCarlo:
             same outcomes, ~20× slower).
         curves: observation curves, "analytic" (§5.4.2 anchors) or "image" (measured on
             rendered STAR-1000 frames, ``sensor.curves``).
+        centroid_noise_scale: factor on the curves' centroid σ only (``thesis_setup``); the
+            Tables 5.3–5.9 configs set the value calibrated on Table 5.3's mean attitude error.
         scheduler: a Dask scheduler's address: chunks run as its tasks (``montecarlo_dask``);
             "": in this process. Set by ``startrack run --scheduler``, not in configs.
         workers: a local Dask cluster of this many worker processes (``--workers``); 0: none.
@@ -59,42 +61,62 @@ class PyramidMonteCarlo:
     checkpoint_dir: str = ""
     identifier: str = "jax"
     curves: str = "analytic"
+    centroid_noise_scale: float = 1.0
     scheduler: str = ""
     workers: int = 0
 
     def __post_init__(self) -> None:
         if self.identifier not in IDENTIFIERS:
-            raise ValueError(f"identifier must be one of {sorted(IDENTIFIERS)}, not "
-                             f"{self.identifier!r}")
+            raise ValueError(
+                f"identifier must be one of {sorted(IDENTIFIERS)}, not {self.identifier!r}"
+            )
         if self.curves not in ("analytic", "image"):
             raise ValueError(f"curves must be 'analytic' or 'image', not {self.curves!r}")
+        if not self.centroid_noise_scale > 0:
+            raise ValueError(f"centroid_noise_scale must be > 0, not {self.centroid_noise_scale}")
 
     def pyramid(self) -> PyramidConfig:
         cols = tuple(t if t > 0 else None for t in self.colour_tolerances)
         return PyramidConfig(
-            tolerance_arcsec=self.tolerance_arcsec, kernel_kind=self.kernel_kind,
+            tolerance_arcsec=self.tolerance_arcsec,
+            kernel_kind=self.kernel_kind,
             max_kernels=self.max_kernels if self.max_kernels > 0 else None,
             mirror_check_all_triads=self.mirror_check_all_triads,
-            magnitude_tolerance=self.magnitude_tolerance if self.magnitude_tolerance > 0
-            else None,
-            colour_tolerances=cols if any(t is not None for t in cols) else None)
+            magnitude_tolerance=self.magnitude_tolerance if self.magnitude_tolerance > 0 else None,
+            colour_tolerances=cols if any(t is not None for t in cols) else None,
+        )
 
 
 def run_pyramid_monte_carlo(p: PyramidMonteCarlo, seed: int) -> RunResult:
-    setup = thesis_setup(p.order, p.pyramid(), p.false_star_rate,
-                         tolerance_arcsec=p.tolerance_arcsec, curves=p.curves,
-                         identifier=IDENTIFIERS[p.identifier])
+    setup = thesis_setup(
+        p.order,
+        p.pyramid(),
+        p.false_star_rate,
+        tolerance_arcsec=p.tolerance_arcsec,
+        curves=p.curves,
+        centroid_noise_scale=p.centroid_noise_scale,
+        identifier=IDENTIFIERS[p.identifier],
+    )
     with client_for(p.scheduler or None, p.workers or None) as client:
-        res = run_monte_carlo(setup, p.n_scenes, seed, chunk=p.chunk,
-                              out_dir=p.checkpoint_dir or None, progress=True, client=client)
+        res = run_monte_carlo(
+            setup,
+            p.n_scenes,
+            seed,
+            chunk=p.chunk,
+            out_dir=p.checkpoint_dir or None,
+            progress=True,
+            client=client,
+        )
     q = {k: float(v) for k, v in res.rates().items()}
     q["scenes"] = float(res.n_scenes)
     q["scenes scored"] = float(res.counts["scored"])
     q["run time per 1e4 scenes [s]"] = res.seconds / max(res.n_scenes, 1) * 1e4
     counts = [dict(count=k, value=v) for k, v in res.counts.items()]
     edges = res.edges_arcsec
-    hist = [dict(lower_arcsec=float(a), upper_arcsec=float(b), scenes=int(n))
-            for a, b, n in zip(edges[:-1], edges[1:], res.histogram, strict=True)]
+    hist = [
+        dict(lower_arcsec=float(a), upper_arcsec=float(b), scenes=int(n))
+        for a, b, n in zip(edges[:-1], edges[1:], res.histogram, strict=True)
+    ]
     fig, ax = plt.subplots(figsize=(7, 4))
     # bin 0 is [0, 0.1″): empty in practice (centroid noise ~ minutes of arc), not drawn
     ax.stairs(np.maximum(res.histogram[1:], 0.5), edges[1:], baseline=0.5)
@@ -103,13 +125,18 @@ def run_pyramid_monte_carlo(p: PyramidMonteCarlo, seed: int) -> RunResult:
         ax.axvline(deg * 3600, color="r", ls="--", lw=1)
         ax.text(deg * 3600, top, f" {deg}°", color="r", va="top")
     cfg = p.pyramid()
-    ax.set(xscale="log", yscale="log", xlabel="attitude error (Eq. 4.8) [arcsec]",
-           ylabel="identified scenes per bin",
-           title=f"{res.n_scenes} scenes, {p.order} order, {cfg.kernel_kind}, "
-                 f"max kernels {cfg.max_kernels or '∞'}, mirror all triads "
-                 f"{cfg.mirror_check_all_triads}, tol V {cfg.magnitude_tolerance}, "
-                 f"colours {cfg.colour_tolerances}, false stars {p.false_star_rate:g}")
+    ax.set(
+        xscale="log",
+        yscale="log",
+        xlabel="attitude error (Eq. 4.8) [arcsec]",
+        ylabel="identified scenes per bin",
+        title=f"{res.n_scenes} scenes, {p.order} order, {cfg.kernel_kind}, "
+        f"max kernels {cfg.max_kernels or '∞'}, mirror all triads "
+        f"{cfg.mirror_check_all_triads}, tol V {cfg.magnitude_tolerance}, "
+        f"colours {cfg.colour_tolerances}, false stars {p.false_star_rate:g}",
+    )
     ax.title.set_fontsize(7)
     fig.tight_layout()
-    return RunResult(q, {"counts": counts, "attitude_error_histogram": hist},
-                     {"attitude_error_histogram": fig})
+    return RunResult(
+        q, {"counts": counts, "attitude_error_histogram": hist}, {"attitude_error_histogram": fig}
+    )

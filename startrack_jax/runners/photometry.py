@@ -79,9 +79,10 @@ def run_blackbody_magnitudes(p: BlackbodyMagnitudes, seed: int) -> RunResult:
     ax.invert_yaxis()
     ax.set(xlabel="1/T [K⁻¹]", ylabel="surface magnitude")
     ax.legend()
-    table = [dict(T=float(a), **{n: float(v) for n, v in zip(p.bands, row, strict=True)})
-             for a, row in zip(t[:: max(1, len(t) // 20)], m[:: max(1, len(t) // 20)],
-                               strict=True)]
+    table = [
+        dict(T=float(a), **{n: float(v) for n, v in zip(p.bands, row, strict=True)})
+        for a, row in zip(t[:: max(1, len(t) // 20)], m[:: max(1, len(t) // 20)], strict=True)
+    ]
     return RunResult(quantities, {"magnitudes": table}, {"blackbody_magnitudes": fig})
 
 
@@ -159,8 +160,10 @@ def run_discrimination_power(p: DiscriminationPower, seed: int) -> RunResult:
         ax.plot(1.0 / t, d, label=name)
     ax.set(xlabel="1/T [K⁻¹]", ylabel="dCI/d(1/T) [mag K]")
     ax.legend()
-    ranking = [dict(colour=f"{r.bands[0]}-{r.bands[1]}", mean_power=r.mean_power,
-                    min_power=r.min_power) for r in ph.rank_colour_indices(bands, t[window])]
+    ranking = [
+        dict(colour=f"{r.bands[0]}-{r.bands[1]}", mean_power=r.mean_power, min_power=r.min_power)
+        for r in ph.rank_colour_indices(bands, t[window])
+    ]
     return RunResult(quantities, {"ranking": ranking}, {"discrimination_power": fig})
 
 

@@ -53,17 +53,20 @@ def run_image_observation_model(p: ImageObservationModel, seed: int) -> RunResul
         q[f"magx at {frac:.0%} detection, image minus analytic"] = ours - magx_analytic
     for m in (2.0, 4.0, 4.886):
         i = int(np.argmin(np.abs(measured.magx - m)))
-        q[f"centroid sigma at magx {measured.magx[i]:g} [px] (floor incl.)"] = \
-            float(np.hypot(measured.centroid_rms_px[i], sim.centroid_floor_px))
+        q[f"centroid sigma at magx {measured.magx[i]:g} [px] (floor incl.)"] = float(
+            np.hypot(measured.centroid_rms_px[i], sim.centroid_floor_px)
+        )
         q[f"magnitude bias at magx {measured.magx[i]:g}"] = float(measured.magnitude_bias[i])
     q["magnitude bias at magx -1 (saturation)"] = float(measured.magnitude_bias[0])
     if p.n_scenes > 0:
         hip = load_hipparcos2()
         cat = hip.select(hip.magnitude("V") <= p.catalogue_limit)
-        cfg = ob.ObservationConfig(fov_deg=p.fov_deg, resolution=p.resolution,
-                                   m_offset=p.m_offset, curves=curves)
-        scenes, truth = ob.simulate(ob.build_sky_index(cat, cfg), cfg,
-                                    jax.random.PRNGKey(seed), p.n_scenes)
+        cfg = ob.ObservationConfig(
+            fov_deg=p.fov_deg, resolution=p.resolution, m_offset=p.m_offset, curves=curves
+        )
+        scenes, truth = ob.simulate(
+            ob.build_sky_index(cat, cfg), cfg, jax.random.PRNGKey(seed), p.n_scenes
+        )
         n_obs = np.asarray(scenes.mask).sum(axis=1)
         q["mean stars per scene (image curves)"] = float(n_obs.mean())
         q["fraction of scenes with >= 3 stars (image curves)"] = float(np.mean(n_obs >= 3))
@@ -72,16 +75,19 @@ def run_image_observation_model(p: ImageObservationModel, seed: int) -> RunResul
     grid = np.asarray(curves.magx)
     a_p, a_c, a_m, a_b = (np.asarray(x) for x in analytic.at(grid))
     i_p, i_c, i_m, i_b = (np.asarray(x) for x in curves.at(grid))
-    panels = [(axes[0, 0], a_c, i_c, "per-axis centroid σ [px] (Fig. 4.6)"),
-              (axes[0, 1], a_m, i_m, "magnitude σ [mag] (Fig. 4.7)"),
-              (axes[1, 0], a_b, i_b, "observed − catalogued magnitude (Fig. 4.8)"),
-              (axes[1, 1], a_p, i_p, "detection probability (Fig. 4.9)")]
+    panels = [
+        (axes[0, 0], a_c, i_c, "per-axis centroid σ [px] (Fig. 4.6)"),
+        (axes[0, 1], a_m, i_m, "magnitude σ [mag] (Fig. 4.7)"),
+        (axes[1, 0], a_b, i_b, "observed − catalogued magnitude (Fig. 4.8)"),
+        (axes[1, 1], a_p, i_p, "detection probability (Fig. 4.9)"),
+    ]
     for ax, a, i, label in panels:
         ax.plot(grid, a, "--", label="analytic stand-in")
         ax.plot(grid, i, label="measured on rendered frames")
         ax.set(xlabel="magx = m_cat − m_offset", ylabel=label)
-    axes[1, 1].errorbar(measured.magx, measured.detection, measured.detection_se, fmt=".",
-                        color="C1")
+    axes[1, 1].errorbar(
+        measured.magx, measured.detection, measured.detection_se, fmt=".", color="C1"
+    )
     axes[0, 0].set_yscale("log")
     axes[0, 1].set_yscale("log")
     axes[0, 0].legend()
@@ -128,14 +134,22 @@ class NightTest:
 def run_night_test(p: NightTest, seed: int) -> RunResult:
     if len(p.stars) != len(p.hip) or not p.stars:
         raise ValueError("stars and hip must be non-empty and of the same length")
-    camera = foveon_camera(nx=p.nx, ny=p.ny, psf_sigma_px=p.psf_sigma_px, sky_e_s=p.sky_e_s,
-                           efficiency=p.efficiency)
-    res = night_test(camera, load_hipparcos2(), dict(zip(p.stars, p.hip, strict=True)),
-                     pointing_attitude(p.ra_deg, p.dec_deg, p.roll_deg),
-                     jax.random.PRNGKey(seed), n_frames=p.n_frames,
-                     magnitude_limit=p.magnitude_limit, jitter_px=p.jitter_px,
-                     match_radius_px=p.match_radius_px, bias=(p.n_sample, p.n_reject),
-                     extinction_sigma_mag=p.extinction_sigma_mag)
+    camera = foveon_camera(
+        nx=p.nx, ny=p.ny, psf_sigma_px=p.psf_sigma_px, sky_e_s=p.sky_e_s, efficiency=p.efficiency
+    )
+    res = night_test(
+        camera,
+        load_hipparcos2(),
+        dict(zip(p.stars, p.hip, strict=True)),
+        pointing_attitude(p.ra_deg, p.dec_deg, p.roll_deg),
+        jax.random.PRNGKey(seed),
+        n_frames=p.n_frames,
+        magnitude_limit=p.magnitude_limit,
+        jitter_px=p.jitter_px,
+        match_radius_px=p.match_radius_px,
+        bias=(p.n_sample, p.n_reject),
+        extinction_sigma_mag=p.extinction_sigma_mag,
+    )
     t33, t34 = res.table_3_3(), res.table_3_4()
     q: dict[str, float] = {}
     for plane, b, s in zip(res.planes, res.b_ref, res.background_sigma, strict=True):
@@ -160,5 +174,8 @@ def run_night_test(p: NightTest, seed: int) -> RunResult:
     axes[1].set(xlabel="V", ylabel="instrumental − V [mag] (Table 3.4)")
     axes[0].legend()
     fig.tight_layout()
-    return RunResult({k: float(x) if x is not None else math.nan for k, x in q.items()},
-                     {"table_3_3": t33, "table_3_4": t34}, {"night_test": fig})
+    return RunResult(
+        {k: float(x) if x is not None else math.nan for k, x in q.items()},
+        {"table_3_3": t33, "table_3_4": t34},
+        {"night_test": fig},
+    )

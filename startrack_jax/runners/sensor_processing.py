@@ -18,13 +18,15 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..results import RunResult
-from ..sensor.camera import Camera, SensorState, sensor_state, star1000_camera
+from ..sensor.camera import Camera, star1000_camera
+from ..sensor.fixed_pattern import SensorState, sensor_state
 from ..sensor.processing import correct_column_bias, extract_stars
 from ..sensor.rendering import render_pixels
 
 
-def _magnitudes(rng: np.random.Generator, n: int, v_range: tuple[float, float],
-                slope: float) -> np.ndarray:
+def _magnitudes(
+    rng: np.random.Generator, n: int, v_range: tuple[float, float], slope: float
+) -> np.ndarray:
     """V with density ∝ 10^(slope·V) on ``v_range`` (inverse CDF); uniform for slope 0."""
     if slope == 0:
         return rng.uniform(*v_range, n)
@@ -32,15 +34,32 @@ def _magnitudes(rng: np.random.Generator, n: int, v_range: tuple[float, float],
     return np.log10(a + rng.random(n) * (b - a)) / slope
 
 
-def _camera(nx: int, column_fpn_e: float, dark_log_sigma: float, pixel_fpn_e: float,
-            adc_nonlinearity_adu: float) -> Camera:
-    return star1000_camera(nx=nx, ny=nx, column_fpn_e=column_fpn_e,
-                           dark_log_sigma=dark_log_sigma, pixel_fpn_e=pixel_fpn_e,
-                           adc_nonlinearity_adu=adc_nonlinearity_adu)
+def _camera(
+    nx: int,
+    column_fpn_e: float,
+    dark_log_sigma: float,
+    pixel_fpn_e: float,
+    adc_nonlinearity_adu: float,
+) -> Camera:
+    return star1000_camera(
+        nx=nx,
+        ny=nx,
+        column_fpn_e=column_fpn_e,
+        dark_log_sigma=dark_log_sigma,
+        pixel_fpn_e=pixel_fpn_e,
+        adc_nonlinearity_adu=adc_nonlinearity_adu,
+    )
 
 
-def _frames(camera: Camera, state: SensorState, seed: int, n_frames: int, n_stars: int,
-            v_range: tuple[float, float], slope: float):
+def _frames(
+    camera: Camera,
+    state: SensorState,
+    seed: int,
+    n_frames: int,
+    n_stars: int,
+    v_range: tuple[float, float],
+    slope: float,
+):
     """``n_frames`` frames (F, ny, nx) [ADU] of random fields and their truth (x, y, V)."""
     rng = np.random.default_rng(seed)
     frames, truth = [], []
@@ -87,7 +106,7 @@ class ColumnBiasFigure:
 
 def run_column_bias_figure(p: ColumnBiasFigure, seed: int) -> RunResult:
     if not 0 < p.n_darkest <= p.region**2:
-        raise ValueError(f"n_darkest must be in 1..{p.region ** 2}")
+        raise ValueError(f"n_darkest must be in 1..{p.region**2}")
     cam = _camera(p.nx, p.column_fpn_e, p.dark_log_sigma, p.pixel_fpn_e, p.adc_nonlinearity_adu)
     state = sensor_state(cam, jax.random.PRNGKey(seed))
     raw = _frames(cam, state, seed, 1, p.n_stars, p.v_range, p.count_slope)[0][0]
@@ -102,12 +121,16 @@ def run_column_bias_figure(p: ColumnBiasFigure, seed: int) -> RunResult:
     r, c, s = p.region_row, p.region_col, p.region
     if not (0 <= r <= p.nx - s and 0 <= c <= p.nx - s):
         raise ValueError("the region must lie inside the frame")
-    before1 = _darkest_std(raw[r:r + s, c:c + s], p.n_darkest)
-    after1 = _darkest_std(after[r:r + s, c:c + s], p.n_darkest)
+    before1 = _darkest_std(raw[r : r + s, c : c + s], p.n_darkest)
+    after1 = _darkest_std(after[r : r + s, c : c + s], p.n_darkest)
     rng = np.random.default_rng(seed + 1)
     corners = rng.integers(0, p.nx - s + 1, (p.n_regions, 2))
-    stats = np.array([[_darkest_std(im[i:i + s, j:j + s], p.n_darkest)
-                       for im in (raw, after, ideal)] for i, j in corners])
+    stats = np.array(
+        [
+            [_darkest_std(im[i : i + s, j : j + s], p.n_darkest) for im in (raw, after, ideal)]
+            for i, j in corners
+        ]
+    )
     ratio, ratio_ideal = stats[:, 1] / stats[:, 0], stats[:, 2] / stats[:, 0]
     # what the estimator should leave: the trimmed mean of N_sample − N_reject samples of the
     # pixel-level noise (σ of the ideally corrected frame's sampled rows, darkest part)
@@ -123,21 +146,28 @@ def run_column_bias_figure(p: ColumnBiasFigure, seed: int) -> RunResult:
         "sensitivity gain [mag], mean over regions": float(np.mean(-2.5 * np.log10(ratio))),
         "std ratio with the true column offsets removed (mean)": float(ratio_ideal.mean()),
         "column FPN, true [ADU rms]": float(np.std(true_cols)),
-        "pixel-level noise of the 600 darkest, ideal correction [ADU] (mean)":
-            float(stats[:, 2].mean()),
+        "pixel-level noise of the 600 darkest, ideal correction [ADU] (mean)": float(
+            stats[:, 2].mean()
+        ),
         "residual column bias after correction [ADU rms]": float(np.sqrt(np.mean(resid**2))),
-        "estimator noise sigma_pixel/sqrt(N_sample - N_reject) [ADU]":
-            float(np.std(ideal) / math.sqrt(keep)),
-        "approx. ratio s_pix/sqrt(s_pix^2 + s_col^2), region columns (mean)": float(np.mean(
-            stats[:, 2] / np.sqrt(stats[:, 2] ** 2 + [np.var(true_cols[j:j + s])
-                                                       for _, j in corners]))),
+        "estimator noise sigma_pixel/sqrt(N_sample - N_reject) [ADU]": float(
+            np.std(ideal) / math.sqrt(keep)
+        ),
+        "approx. ratio s_pix/sqrt(s_pix^2 + s_col^2), region columns (mean)": float(
+            np.mean(
+                stats[:, 2]
+                / np.sqrt(stats[:, 2] ** 2 + [np.var(true_cols[j : j + s]) for _, j in corners])
+            )
+        ),
     }
     fig, axes = plt.subplots(1, 3, figsize=(12, 4))
-    a, b = raw[r:r + s, c:c + s], after[r:r + s, c:c + s]
+    a, b = raw[r : r + s, c : c + s], after[r : r + s, c : c + s]
     b = b + np.median(a) - np.median(b)  # same level, so one contrast stretch fits both
     lo, hi = np.percentile(np.r_[a.ravel(), b.ravel()], [2, 96])  # same contrast stretch
-    for ax, im, title in ((axes[0], a, "a) before FPN correction"),
-                          (axes[1], b, "b) after FPN correction")):
+    for ax, im, title in (
+        (axes[0], a, "a) before FPN correction"),
+        (axes[1], b, "b) after FPN correction"),
+    ):
         ax.imshow(im, cmap="gray", vmin=lo, vmax=hi, interpolation="nearest")
         ax.set(title=title, xticks=[], yticks=[])
     axes[2].hist(ratio, bins=30, alpha=0.7, label="§6.2 correction")
@@ -205,9 +235,15 @@ def _score(stars, truth, true_cols, est_cols, p: ColumnBiasSweep) -> dict[str, f
         resid = est_cols - true_cols
     resid = resid - resid.mean(axis=-1, keepdims=True)
     rms = lambda a: float(np.sqrt(np.mean(a**2))) if a.size else float("nan")  # noqa: E731
-    return dict(residual_bias_adu=rms(resid), sigma_bkg_adu=float(np.mean(sig)),
-                detected_per_frame=n_det / len(truth), false_per_frame=n_false / len(truth),
-                centroid_rms_x_px=rms(dx), centroid_rms_y_px=rms(dy), n_bright=float(dx.size))
+    return dict(
+        residual_bias_adu=rms(resid),
+        sigma_bkg_adu=float(np.mean(sig)),
+        detected_per_frame=n_det / len(truth),
+        false_per_frame=n_false / len(truth),
+        centroid_rms_x_px=rms(dx),
+        centroid_rms_y_px=rms(dy),
+        n_bright=float(dx.size),
+    )
 
 
 def run_column_bias_sweep(p: ColumnBiasSweep, seed: int) -> RunResult:
@@ -260,8 +296,9 @@ def run_column_bias_sweep(p: ColumnBiasSweep, seed: int) -> RunResult:
         axes[0].plot(n, [r["residual_bias_adu"] for r in sel], "o-", label=f"N_reject = {nr}")
         axes[1].plot(n, [r["detected_per_frame"] for r in sel], "o-", label=f"N_reject = {nr}")
         axes[2].plot(n, [r["centroid_rms_x_px"] for r in sel], "o-", label=f"x, N_reject = {nr}")
-    for ax, key in zip(axes, ("residual_bias_adu", "detected_per_frame", "centroid_rms_x_px"),
-                       strict=True):
+    for ax, key in zip(
+        axes, ("residual_bias_adu", "detected_per_frame", "centroid_rms_x_px"), strict=True
+    ):
         ax.axhline(base[key], color="r", ls=":", label="no correction")
         ax.axhline(oracle[key], color="k", ls="--", label="true offsets removed")
         ax.set(xscale="log", xlabel="N_sample")

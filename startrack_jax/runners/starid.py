@@ -53,8 +53,9 @@ def run_kernel_metrics(p: KernelMetrics, seed: int) -> RunResult:
         for n, e, w in zip(ns, etd, wcf, strict=True):
             q[f"{kind} expected time to discovery, n = {n}"] = float(e)
             q[f"{kind} worst-case failure count sum, n = {n}"] = float(w)
-            rows.append(dict(kind=kind, n=n, expected_time_to_discovery=e,
-                             worst_case_failure_count_sum=w))
+            rows.append(
+                dict(kind=kind, n=n, expected_time_to_discovery=e, worst_case_failure_count_sum=w)
+            )
         a1.plot(ns, etd, "o-", label=kind)
         a2.plot(ns, wcf, "o-", label=kind)
     a1.set(xlabel="observed stars n", ylabel="expected time to discovery (kernels)")
@@ -80,8 +81,19 @@ class KvectorSizeTiming:
         m_offset: observation sensitivity shift.
     """
 
-    ratios: tuple[float, ...] = (0.004, 0.0156, 0.0625, 0.25, 1.0, 1.5, 4.0, 16.0, 64.0, 256.0,
-                                 1024.0)
+    ratios: tuple[float, ...] = (
+        0.004,
+        0.0156,
+        0.0625,
+        0.25,
+        1.0,
+        1.5,
+        4.0,
+        16.0,
+        64.0,
+        256.0,
+        1024.0,
+    )
     n_scenes: int = 20000
     reference_scenes: int = 1000
     repeat: int = 3
@@ -122,15 +134,21 @@ def run_kvector_size_timing(p: KvectorSizeTiming, seed: int) -> RunResult:
             t_ref = (time.perf_counter() - t0) / p.reference_scenes * 1e6
         q[f"batched run time per identification, ratio {r:g} [us]"] = us
         q[f"reference run time per identification, ratio {r:g} [us]"] = t_ref
-        rows.append(dict(ratio=r, kvector_elements=db.kvector.size, batched_us=us,
-                         reference_us=t_ref))
+        rows.append(
+            dict(ratio=r, kvector_elements=db.kvector.size, batched_us=us, reference_us=t_ref)
+        )
     ratios = [row["ratio"] for row in rows]
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(ratios, [row["batched_us"] for row in rows], "o-", label="batched JAX (2 threads)")
     if p.reference_scenes:
         ax.plot(ratios, [row["reference_us"] for row in rows], "s-", label="numpy reference")
-    ax.set(xscale="log", yscale="log", xlabel="k-vector size / number of pairs",
-           ylabel="µs per identification", title=f"{base.n_pairs} pairs, {p.n_scenes} scenes")
+    ax.set(
+        xscale="log",
+        yscale="log",
+        xlabel="k-vector size / number of pairs",
+        ylabel="µs per identification",
+        title=f"{base.n_pairs} pairs, {p.n_scenes} scenes",
+    )
     ax.legend()
     return RunResult(q, {"kvector_size_timing": rows}, {"fig_5_7": fig})
 
@@ -138,9 +156,16 @@ def run_kvector_size_timing(p: KvectorSizeTiming, seed: int) -> RunResult:
 def _identification_catalogue(setup):
     """The identification catalogue of a ``thesis_setup`` as a ``WorkingCatalog``."""
     db = setup.database
-    return WorkingCatalog(catalog="identification catalogue of thesis_setup", epoch=math.nan,
-                          ids=db.ids, vectors=db.vectors, band="V", magnitudes=db.magnitudes,
-                          colour_bands=db.colour_bands, colours=db.colours)
+    return WorkingCatalog(
+        catalog="identification catalogue of thesis_setup",
+        epoch=math.nan,
+        ids=db.ids,
+        vectors=db.vectors,
+        band="V",
+        magnitudes=db.magnitudes,
+        colour_bands=db.colour_bands,
+        colours=db.colours,
+    )
 
 
 # ----------------------------------------------------------------------------- Fig. 5.10
@@ -162,10 +187,15 @@ class FeatureReductions:
             lie (set by ``startrack run``; ``results.place_outputs``).
     """
 
-    tables: tuple[str, ...] = ("table_5_3_v01_position", "table_5_4_mirror_all_triads",
-                               "table_5_5_max_15_kernels", "table_5_6_sorted_by_magnitude",
-                               "table_5_7_magnitude_filter", "table_5_8_bv_filter",
-                               "table_5_9_vi_filter")
+    tables: tuple[str, ...] = (
+        "table_5_3_v01_position",
+        "table_5_4_mirror_all_triads",
+        "table_5_5_max_15_kernels",
+        "table_5_6_sorted_by_magnitude",
+        "table_5_7_magnitude_filter",
+        "table_5_8_bv_filter",
+        "table_5_9_vi_filter",
+    )
     experiments_dir: str = "experiments"
     n_scenes: int = 1_000_000
     reuse_checkpoints: bool = True
@@ -180,16 +210,25 @@ def run_feature_reductions(p: FeatureReductions, seed: int) -> RunResult:
     for name in p.tables:
         cfg = load_config(Path(p.experiments_dir) / f"{name}.toml")
         mc = parse_params(PyramidMonteCarlo, cfg.params, name)
-        setup = thesis_setup(mc.order, mc.pyramid(), mc.false_star_rate,
-                             tolerance_arcsec=mc.tolerance_arcsec, curves=mc.curves,
-                             identifier=IDENTIFIERS[mc.identifier])
-        out = (under(p.output_root, mc.checkpoint_dir, f"{name}: checkpoint_dir")
-               if p.reuse_checkpoints and mc.checkpoint_dir else None)
-        res = run_monte_carlo(setup, p.n_scenes, cfg.seed, chunk=mc.chunk, out_dir=out,
-                              progress=False)
+        setup = thesis_setup(
+            mc.order,
+            mc.pyramid(),
+            mc.false_star_rate,
+            tolerance_arcsec=mc.tolerance_arcsec,
+            curves=mc.curves,
+            centroid_noise_scale=mc.centroid_noise_scale,
+            identifier=IDENTIFIERS[mc.identifier],
+        )
+        out = (
+            under(p.output_root, mc.checkpoint_dir, f"{name}: checkpoint_dir")
+            if p.reuse_checkpoints and mc.checkpoint_dir
+            else None
+        )
+        res = run_monte_carlo(
+            setup, p.n_scenes, cfg.seed, chunk=mc.chunk, out_dir=out, progress=False
+        )
         c = res.counts
-        row = dict(table=name, scored=c["scored"], gt1=c["error_gt_1deg"],
-                   gt30=c["error_gt_30deg"])
+        row = dict(table=name, scored=c["scored"], gt1=c["error_gt_1deg"], gt30=c["error_gt_30deg"])
         if prev is not None:
             for key, label in (("gt30", "> 30 deg"), ("gt1", "> 1 deg")):
                 # ratio of rates (same scored count up to overflow): inf when no event left
@@ -202,8 +241,12 @@ def run_feature_reductions(p: FeatureReductions, seed: int) -> RunResult:
     fig, ax = plt.subplots(figsize=(8, 4))
     rates = [max(r["gt30"], 0.5) / max(r["scored"], 1) for r in rows]
     ax.semilogy(range(1, len(rows) + 1), rates, "o-", label="rate of error > 30° (0 → ½ event)")
-    ax.set(xticks=range(1, len(rows) + 1), xlabel="feature set (1 = Table 5.3 … 7 = 5.9)",
-           ylabel="rate", title=f"{p.n_scenes} scenes per row")
+    ax.set(
+        xticks=range(1, len(rows) + 1),
+        xlabel="feature set (1 = Table 5.3 … 7 = 5.9)",
+        ylabel="rate",
+        title=f"{p.n_scenes} scenes per row",
+    )
     ax.legend()
     return RunResult(q, {"feature_reductions": rows}, {"fig_5_10": fig})
 
@@ -246,15 +289,30 @@ def run_identification_accuracy(p: IdentificationAccuracy, seed: int) -> RunResu
     cfg = dataclasses.replace(PyramidConfig.v03(), tolerance_arcsec=p.tolerance_arcsec)
     setup = thesis_setup("magnitude", cfg, tolerance_arcsec=p.tolerance_arcsec)
     pitch_arcsec = setup.observation.pixel_pitch * 180 * 3600 / math.pi
-    curves = ob.plain_curves(sigma_px=p.sigma_arcsec / pitch_arcsec,
-                             magnitude_limit=p.magnitude_limit)
-    obs = dataclasses.replace(setup.observation, m_offset=0.0, n_brightest=p.n_brightest,
-                              curves=curves)
+    curves = ob.plain_curves(
+        sigma_px=p.sigma_arcsec / pitch_arcsec, magnitude_limit=p.magnitude_limit
+    )
+    obs = dataclasses.replace(
+        setup.observation, m_offset=0.0, n_brightest=p.n_brightest, curves=curves
+    )
     db, id_map = setup.database, setup.id_map
     key = jax.random.PRNGKey(seed)
-    tot = dict.fromkeys(("scenes", "identified", "stars_identified", "stars_wrong",
-                         "swaps", "misids", "scenes_wrong", "scenes_swap_only",
-                         "scenes_misid", "gross", "wrong_not_in_catalogue"), 0)
+    tot = dict.fromkeys(
+        (
+            "scenes",
+            "identified",
+            "stars_identified",
+            "stars_wrong",
+            "swaps",
+            "misids",
+            "scenes_wrong",
+            "scenes_swap_only",
+            "scenes_misid",
+            "gross",
+            "wrong_not_in_catalogue",
+        ),
+        0,
+    )
     cos_double = math.cos(p.double_radius_arcsec * ARCSEC)
     hist = np.zeros(len(HIST_EDGES_ARCSEC) - 1, np.int64)
     for start in range(0, p.n_scenes, p.chunk):
@@ -287,25 +345,35 @@ def run_identification_accuracy(p: IdentificationAccuracy, seed: int) -> RunResu
     q = {
         "scenes": float(s),
         "identification rate": tot["identified"] / s,
-        "strict misidentification rate (scenes with any wrong star, per identified scene)":
-            tot["scenes_wrong"] / ident,
-        "scenes whose only wrong stars are close-double swaps (per identified scene)":
-            tot["scenes_swap_only"] / ident,
-        "scenes with a wrong star that is not a close-double swap (per identified scene)":
-            tot["scenes_misid"] / ident,
+        "strict misidentification rate (scenes with any wrong star, per identified scene)": tot[
+            "scenes_wrong"
+        ]
+        / ident,
+        "scenes whose only wrong stars are close-double swaps (per identified scene)": tot[
+            "scenes_swap_only"
+        ]
+        / ident,
+        "scenes with a wrong star that is not a close-double swap (per identified scene)": tot[
+            "scenes_misid"
+        ]
+        / ident,
         "gross misidentifications (attitude error > 1 deg)": float(tot["gross"]),
-        "per-star wrong rate (per identified star)": tot["stars_wrong"] / max(
-            tot["stars_identified"], 1),
+        "per-star wrong rate (per identified star)": tot["stars_wrong"]
+        / max(tot["stars_identified"], 1),
         "close-double swaps (stars)": float(tot["swaps"]),
         "other wrong stars": float(tot["misids"]),
-        "of which stars not in the identification catalogue": float(
-            tot["wrong_not_in_catalogue"]),
+        "of which stars not in the identification catalogue": float(tot["wrong_not_in_catalogue"]),
     }
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.stairs(np.maximum(hist[1:], 0.5), HIST_EDGES_ARCSEC[1:], baseline=0.5)
     ax.axvline(3600, color="r", ls="--", lw=1)
-    ax.set(xscale="log", yscale="log", xlabel="attitude error (Eq. 4.8) [arcsec]",
-           ylabel="identified scenes per bin",
-           title=f"σ = {p.sigma_arcsec:g}″ per axis, {p.n_brightest} brightest, {s} scenes")
-    return RunResult(q, {"counts": [dict(count=k, value=v) for k, v in tot.items()]},
-                     {"attitude_errors": fig})
+    ax.set(
+        xscale="log",
+        yscale="log",
+        xlabel="attitude error (Eq. 4.8) [arcsec]",
+        ylabel="identified scenes per bin",
+        title=f"σ = {p.sigma_arcsec:g}″ per axis, {p.n_brightest} brightest, {s} scenes",
+    )
+    return RunResult(
+        q, {"counts": [dict(count=k, value=v) for k, v in tot.items()]}, {"attitude_errors": fig}
+    )

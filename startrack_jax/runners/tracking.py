@@ -105,6 +105,7 @@ def run_tracking_sequences(p: TrackingSequences, seed: int) -> RunResult:
     estimate = np.full((s, 3, 3), np.nan)
     age = np.zeros(s)
     tracked, lis_only, after_blank, mode = {}, {}, {}, {"tracked": 0, "lost in space": 0}
+    by_track, by_fallback, gross_events = {}, {}, []
     t_track = t_lis = 0.0
     n_timed = 0
     for t in range(p.n_frames):
@@ -136,6 +137,21 @@ def run_tracking_sequences(p: TrackingSequences, seed: int) -> RunResult:
         via_lis = np.asarray(out.lost_in_space)
         mode["tracked"] += int(np.sum(ok & ~via_lis))
         mode["lost in space"] += int(np.sum(ok & via_lis))
+        _add(by_track, _tally(sc_track, ~blank[t] & ~via_lis))
+        _add(by_fallback, _tally(sc_track, ~blank[t] & via_lis))
+        for i in np.flatnonzero(ok & ~(np.degrees(np.nan_to_num(sc_track.error, nan=0.0)) <= 1.0)):
+            gross_events.append(
+                dict(
+                    frame=t,
+                    sequence=int(i),
+                    lost_in_space=bool(via_lis[i]),
+                    error_deg=float(np.degrees(sc_track.error[i])),
+                    false_match=float(out.false_match[i]),
+                    n_matched=int(out.n_matched[i]),
+                    prior_age=int(age[i]),
+                    prior_error_bound_deg=float(err[i]),
+                )
+            )
         estimate = np.where(ok[:, None, None], np.asarray(out.attitudes), estimate)
         age = np.where(ok, 1, age + 1)
     q: dict[str, float] = {"frames": float(s * p.n_frames), "blank frames": float(blank.sum())}
@@ -146,6 +162,13 @@ def run_tracking_sequences(p: TrackingSequences, seed: int) -> RunResult:
         q[f"wrong stars per identified star, {label}"] = c["stars_incorrect"] / max(
             c["stars_identified"], 1
         )
+    q["gross misidentifications, frames answered by tracking"] = float(by_track.get("gross", 0))
+    q["gross misidentifications, frames answered by the fallback"] = float(
+        by_fallback.get("gross", 0)
+    )
+    q["strict misidentification rate, frames answered by tracking"] = by_track.get(
+        "strict", 0
+    ) / max(by_track.get("identified", 0), 1)
     q["frames answered by tracking"] = float(mode["tracked"])
     q["frames answered by the lost-in-space fallback"] = float(mode["lost in space"])
     q["identified rate in the frame after a blank frame"] = after_blank.get("identified", 0) / max(
@@ -178,9 +201,11 @@ def run_tracking_sequences(p: TrackingSequences, seed: int) -> RunResult:
             ("tracking", tracked),
             ("lost in space", lis_only),
             ("tracking, frame after a blank", after_blank),
+            ("tracking, answered by track", by_track),
+            ("tracking, answered by the fallback", by_fallback),
         )
     ]
-    return RunResult(q, {"counts": rows}, {"tracking": fig})
+    return RunResult(q, {"counts": rows, "gross_events": gross_events}, {"tracking": fig})
 
 
 __all__ = ["TrackingSequences", "run_tracking_sequences"]

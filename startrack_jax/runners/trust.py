@@ -30,18 +30,18 @@ from startrack_jax.presets import thesis_setup
 from startrack_jax.results import RunResult
 from startrack_jax.starid import PyramidConfig, Status, identify
 
-DECADES = tuple(10.0 ** -k for k in range(1, 13))
+DECADES = tuple(10.0**-k for k in range(1, 13))
 
 
 @dataclass(frozen=True)
 class FalseMatchCalibration:
     """Attributes:
-        n_scenes: scenes per hostile set. n_points: random points per random-point scene.
-        false_star_rate: mean false stars per scene of the "false stars" set.
-        scale_error: relative scale error of the "wrong scale" set.
-        threshold: acceptance threshold of the before/after comparison.
-        min_events: wrong answers a decade needs to count in the optimism factor.
-        chunk: scenes per simulate/identify call.
+    n_scenes: scenes per hostile set. n_points: random points per random-point scene.
+    false_star_rate: mean false stars per scene of the "false stars" set.
+    scale_error: relative scale error of the "wrong scale" set.
+    threshold: acceptance threshold of the before/after comparison.
+    min_events: wrong answers a decade needs to count in the optimism factor.
+    chunk: scenes per simulate/identify call.
     """
 
     n_scenes: int = 2_000_000
@@ -67,13 +67,21 @@ def _rescaled(scenes: ob.Scenes, factor: float) -> ob.Scenes:
     z = np.where(np.abs(v[..., 2:]) > 0, v[..., 2:], 1.0)
     w = np.concatenate([v[..., :2] / z * factor, np.ones_like(z)], -1)
     w /= np.linalg.norm(w, axis=-1, keepdims=True)
-    return ob.Scenes(np.where(np.asarray(scenes.mask)[..., None], w, v), scenes.magnitudes,
-                     scenes.colours, scenes.mask)
+    return ob.Scenes(
+        np.where(np.asarray(scenes.mask)[..., None], w, v),
+        scenes.magnitudes,
+        scenes.colours,
+        scenes.mask,
+    )
 
 
 def _mirrored(scenes: ob.Scenes) -> ob.Scenes:
-    return ob.Scenes(np.asarray(scenes.vectors) * np.array([-1.0, 1.0, 1.0]),
-                     scenes.magnitudes, scenes.colours, scenes.mask)
+    return ob.Scenes(
+        np.asarray(scenes.vectors) * np.array([-1.0, 1.0, 1.0]),
+        scenes.magnitudes,
+        scenes.colours,
+        scenes.mask,
+    )
 
 
 def _chunk_outcomes(setup, cfg, scenes, truth):
@@ -100,8 +108,10 @@ def run_false_match_calibration(p: FalseMatchCalibration, seed: int) -> RunResul
     fov = setup.observation.fov_deg
     rng = np.random.default_rng(seed)
     key = jax.random.PRNGKey(seed)
-    noisy = dataclasses.replace(setup.observation,
-                                false_stars=ob.FalseStars(rate=p.false_star_rate))
+    noisy = dataclasses.replace(
+        setup.observation, false_stars=ob.FalseStars(rate=p.false_star_rate)
+    )
+
     def simulated(obs, start, n):
         return ob.simulate(setup.index, obs, key, n, start=start)
 
@@ -132,12 +142,20 @@ def run_false_match_calibration(p: FalseMatchCalibration, seed: int) -> RunResul
         for a, c in zip(DECADES, counts):
             hi = stats.beta.ppf(0.975, c + 1, n_total - c) if c < n_total else 1.0
             lo = stats.beta.ppf(0.025, c, n_total - c + 1) if c > 0 else 0.0
-            rows.append(dict(set=name, alpha=a, wrong_with_p_le_alpha=int(c), scenes=n_total,
-                             rate=c / n_total, rate_lo95=lo, rate_hi95=hi))
+            rows.append(
+                dict(
+                    set=name,
+                    alpha=a,
+                    wrong_with_p_le_alpha=int(c),
+                    scenes=n_total,
+                    rate=c / n_total,
+                    rate_lo95=lo,
+                    rate_hi95=hi,
+                )
+            )
             if c >= p.min_events:
                 worst = max(worst, c / n_total / a)
-        q[f"wrong answers with P <= {p.threshold:g}, {name}"] = float(
-            np.sum(wp <= p.threshold))
+        q[f"wrong answers with P <= {p.threshold:g}, {name}"] = float(np.sum(wp <= p.threshold))
     q["largest optimism factor (decades with enough events)"] = worst
     q["hostile scenes"] = float(sum(n for _, n in curves.values()))
     for label, obs in (("Table 5.9", setup.observation), ("with false stars", noisy)):
@@ -162,9 +180,13 @@ def run_false_match_calibration(p: FalseMatchCalibration, seed: int) -> RunResul
         ax.plot(a[shown], rate[shown], "o-", ms=4, label=name)
         if np.any(~shown):  # no event: the 95 % upper limit, drawn as an arrow marker
             ax.plot(a[~shown], np.full(np.sum(~shown), 3.0 / n_total), "v", ms=5, alpha=0.5)
-    ax.set(xscale="log", yscale="log", xlabel="predicted false-match probability α",
-           ylabel="wrong answers with P ≤ α, per scene",
-           title=f"{p.n_scenes} scenes per set; ▽ = no event (95 % upper limit 3/N)")
+    ax.set(
+        xscale="log",
+        yscale="log",
+        xlabel="predicted false-match probability α",
+        ylabel="wrong answers with P ≤ α, per scene",
+        title=f"{p.n_scenes} scenes per set; ▽ = no event (95 % upper limit 3/N)",
+    )
     ax.legend(fontsize=7)
     fig.tight_layout()
     return RunResult(q, {"reliability": rows}, {"reliability": fig})

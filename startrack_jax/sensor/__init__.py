@@ -11,16 +11,16 @@ Processing (``processing``, ``segmentation``): column bias, background, extracti
 
 from ..attitude import pointing_attitude as pointing_attitude
 from .camera import Camera as Camera
-from .camera import SensorState as SensorState
 from .camera import foveon_camera as foveon_camera
-from .camera import ideal_state as ideal_state
-from .camera import sensor_state as sensor_state
 from .camera import star1000_camera as star1000_camera
 from .centroids import window_centroid as window_centroid
 from .curves import CurveSimulation as CurveSimulation
 from .curves import ImageCurves as ImageCurves
 from .curves import default_image_curves as default_image_curves
 from .curves import image_curves as image_curves
+from .fixed_pattern import SensorState as SensorState
+from .fixed_pattern import ideal_state as ideal_state
+from .fixed_pattern import sensor_state as sensor_state
 from .night_test import NightTestResult as NightTestResult
 from .night_test import night_test as night_test
 from .processing import correct_column_bias as correct_column_bias

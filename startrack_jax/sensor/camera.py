@@ -113,35 +113,64 @@ class Camera(eqx.Module):
             if not ok:
                 raise ValueError(msg)
 
-        need(self.stamp >= 3 and self.stamp % 2 == 1, f"stamp must be odd and >= 3, "
-             f"got {self.stamp}")
-        need(self.nx >= self.stamp and self.ny >= self.stamp,
-             f"the frame ({self.nx} x {self.ny}) must be at least one stamp ({self.stamp})")
+        need(
+            self.stamp >= 3 and self.stamp % 2 == 1, f"stamp must be odd and >= 3, got {self.stamp}"
+        )
+        need(
+            self.nx >= self.stamp and self.ny >= self.stamp,
+            f"the frame ({self.nx} x {self.ny}) must be at least one stamp ({self.stamp})",
+        )
         need(len(self.planes) >= 1, "a camera needs at least one plane")
         need(1 <= self.adc_bits <= 24, f"adc_bits must be in 1..24, got {self.adc_bits}")
-        need(self.spectral_model in ("sun", "blackbody"),
-             f"spectral_model must be 'sun' or 'blackbody', not {self.spectral_model!r}")
-        for name in ("pitch_m", "focal_length_m", "aperture_m2", "exposure_s", "full_well_e",
-                     "adc_range_v", "conversion_gain_v_e"):
+        need(
+            self.spectral_model in ("sun", "blackbody"),
+            f"spectral_model must be 'sun' or 'blackbody', not {self.spectral_model!r}",
+        )
+        for name in (
+            "pitch_m",
+            "focal_length_m",
+            "aperture_m2",
+            "exposure_s",
+            "full_well_e",
+            "adc_range_v",
+            "conversion_gain_v_e",
+        ):
             v = getattr(self, name)
-            need(isinstance(v, (int, float)) and v > 0 and math.isfinite(v),
-                 f"{name} must be positive and finite, got {v}")
-        for name in ("dark_current_e_s", "dark_log_sigma", "read_noise_e", "pixel_fpn_e",
-                     "column_fpn_e", "prnu", "pixel_nonlinearity", "adc_nonlinearity_adu",
-                     "adc_bias_adu"):
+            need(
+                isinstance(v, (int, float)) and v > 0 and math.isfinite(v),
+                f"{name} must be positive and finite, got {v}",
+            )
+        for name in (
+            "dark_current_e_s",
+            "dark_log_sigma",
+            "read_noise_e",
+            "pixel_fpn_e",
+            "column_fpn_e",
+            "prnu",
+            "pixel_nonlinearity",
+            "adc_nonlinearity_adu",
+            "adc_bias_adu",
+        ):
             v = getattr(self, name)
-            need(isinstance(v, (int, float)) and v >= 0 and math.isfinite(v),
-                 f"{name} must be non-negative and finite, got {v}")
+            need(
+                isinstance(v, (int, float)) and v >= 0 and math.isfinite(v),
+                f"{name} must be non-negative and finite, got {v}",
+            )
         need(0 < self.fill_factor <= 1, f"fill_factor must be in (0, 1], got {self.fill_factor}")
-        need(0 < self.transmittance <= 1,
-             f"transmittance must be in (0, 1], got {self.transmittance}")
+        need(
+            0 < self.transmittance <= 1,
+            f"transmittance must be in (0, 1], got {self.transmittance}",
+        )
         need(self.pixel_nonlinearity < 0.5, "pixel_nonlinearity must be < 0.5")
         p = len(self.planes)
-        need(np.shape(self.psf_sigma_px) == (p,) and bool(np.all(np.asarray(self.psf_sigma_px)
-                                                                  > 0)),
-             f"psf_sigma_px must be {p} positive values")
-        need(np.shape(self.sky_e_s) == (p,) and bool(np.all(np.asarray(self.sky_e_s) >= 0)),
-             f"sky_e_s must be {p} non-negative values")
+        need(
+            np.shape(self.psf_sigma_px) == (p,) and bool(np.all(np.asarray(self.psf_sigma_px) > 0)),
+            f"psf_sigma_px must be {p} positive values",
+        )
+        need(
+            np.shape(self.sky_e_s) == (p,) and bool(np.all(np.asarray(self.sky_e_s) >= 0)),
+            f"sky_e_s must be {p} non-negative values",
+        )
         need(np.shape(self.log10_rate_v0) == (p, Y_GRID.size), "log10_rate_v0 has a bad shape")
 
     @property
@@ -171,16 +200,19 @@ class Camera(eqx.Module):
     def fov_deg(self) -> tuple[float, float]:
         """Full field of view along x and y [deg]."""
         f = self.focal_length_m
-        return tuple(2 * math.degrees(math.atan(n * self.pitch_m / 2 / f))
-                     for n in (self.nx, self.ny))
+        return tuple(
+            2 * math.degrees(math.atan(n * self.pitch_m / 2 / f)) for n in (self.nx, self.ny)
+        )
 
-    def electrons_v0(self, temperature: Float[Array, "..."] | float = SUN_TEMPERATURE_K
-                     ) -> Float[Array, "... P"]:
+    def electrons_v0(
+        self, temperature: Float[Array, "..."] | float = SUN_TEMPERATURE_K
+    ) -> Float[Array, "... P"]:
         """Photo-electrons per exposure for a V = 0 star (before fill factor and PSF) [e⁻],
         per plane: A · τ · t · Q(T). Differentiable in ``temperature`` [K]."""
         y = 1e4 / jnp.asarray(temperature, dtype=float)
         logq = jax.vmap(lambda row: jnp.interp(y, jnp.asarray(Y_GRID), row), out_axes=-1)(
-            self.log10_rate_v0)
+            self.log10_rate_v0
+        )
         return self.aperture_m2 * self.transmittance * self.exposure_s * 10.0**logq
 
 
@@ -233,8 +265,11 @@ def flat_qe(qe: float, window_nm: tuple[float, float] = (400.0, 1000.0)) -> np.n
     return np.where((wl >= window_nm[0]) & (wl <= window_nm[1]), qe, 0.0)[None, :]
 
 
-def foveon_qe(efficiency: float = 0.5, boundaries_um=DEFAULT_BOUNDARIES_UM,
-              window_nm: tuple[float, float] = (400.0, 1000.0)) -> np.ndarray:
+def foveon_qe(
+    efficiency: float = 0.5,
+    boundaries_um=DEFAULT_BOUNDARIES_UM,
+    window_nm: tuple[float, float] = (400.0, 1000.0),
+) -> np.ndarray:
     """QE of the Foveon F13 b, g, r layers (``photometry.foveon``, §3.6.6) with collection
     ``efficiency`` and the thesis' flat 400–1000 nm optics window, ``(3, n)``."""
     wl = WAVELENGTH_GRID_M
@@ -251,8 +286,15 @@ def foveon_qe(efficiency: float = 0.5, boundaries_um=DEFAULT_BOUNDARIES_UM,
 CH6_COLUMN_FPN_ADU = math.sqrt(2.234050**2 - 1.738915**2)
 
 
-def star1000_camera(*, nx: int = 1024, ny: int = 1024, fov_deg: float = 25.457,
-                    column_fpn_e: float = 0.0, stamp: int = 7, **overrides) -> Camera:
+def star1000_camera(
+    *,
+    nx: int = 1024,
+    ny: int = 1024,
+    fov_deg: float = 25.457,
+    column_fpn_e: float = 0.0,
+    stamp: int = 7,
+    **overrides,
+) -> Camera:
     """The STAR-1000 camera behind Figs 4.6–4.9 (thesis §4.4, after Fialho 2007).
 
     From the thesis (§4.4): 1024 × 1024 pixels of 15 µm, PSF σ 0.4065 px per axis, fill factor
@@ -278,13 +320,32 @@ def star1000_camera(*, nx: int = 1024, ny: int = 1024, fov_deg: float = 25.457,
     pitch = 15e-6
     focal = nx * pitch / 2 / math.tan(math.radians(fov_deg) / 2)
     params = dict(
-        nx=nx, ny=ny, planes=("mono",), stamp=stamp, adc_bits=10, spectral_model="sun",
-        pitch_m=pitch, focal_length_m=focal, psf_sigma_px=jnp.array([0.4065]),
-        fill_factor=0.70, aperture_m2=4.6e-4, transmittance=0.80, exposure_s=0.350,
-        dark_current_e_s=3135.0, dark_log_sigma=0.125, read_noise_e=50.0, pixel_fpn_e=300.0,
-        column_fpn_e=column_fpn_e, prnu=0.0134, full_well_e=135_000.0,
-        pixel_nonlinearity=0.01 / 0.7, sky_e_s=jnp.array([0.0]), adc_range_v=2.0,
-        adc_bias_adu=20.6, conversion_gain_v_e=11.4e-6, adc_nonlinearity_adu=1.4,
+        nx=nx,
+        ny=ny,
+        planes=("mono",),
+        stamp=stamp,
+        adc_bits=10,
+        spectral_model="sun",
+        pitch_m=pitch,
+        focal_length_m=focal,
+        psf_sigma_px=jnp.array([0.4065]),
+        fill_factor=0.70,
+        aperture_m2=4.6e-4,
+        transmittance=0.80,
+        exposure_s=0.350,
+        dark_current_e_s=3135.0,
+        dark_log_sigma=0.125,
+        read_noise_e=50.0,
+        pixel_fpn_e=300.0,
+        column_fpn_e=column_fpn_e,
+        prnu=0.0134,
+        full_well_e=135_000.0,
+        pixel_nonlinearity=0.01 / 0.7,
+        sky_e_s=jnp.array([0.0]),
+        adc_range_v=2.0,
+        adc_bias_adu=20.6,
+        conversion_gain_v_e=11.4e-6,
+        adc_nonlinearity_adu=1.4,
     )
     qe = overrides.pop("qe", 0.1438)
     params.update(overrides)
@@ -292,9 +353,16 @@ def star1000_camera(*, nx: int = 1024, ny: int = 1024, fov_deg: float = 25.457,
     return Camera(**params)
 
 
-def foveon_camera(*, nx: int = 2652, ny: int = 1768, psf_sigma_px=(1.6, 1.7, 1.8),
-                  efficiency: float = 0.5, sky_e_s=(6000.0, 9000.0, 9000.0), stamp: int = 13,
-                  **overrides) -> Camera:
+def foveon_camera(
+    *,
+    nx: int = 2652,
+    ny: int = 1768,
+    psf_sigma_px=(1.6, 1.7, 1.8),
+    efficiency: float = 0.5,
+    sky_e_s=(6000.0, 9000.0, 9000.0),
+    stamp: int = 13,
+    **overrides,
+) -> Camera:
     """The §3.6 night-test camera: Quest C1-RGB-FV-CL, Foveon X3 F13, Nikon 35 mm f/1.4.
 
     From the thesis (Table 3.2, §3.6.2, §3.6.6): 2652 × 1768 × 3 planes of 7.8 µm, 35 mm f/1.4
@@ -311,66 +379,33 @@ def foveon_camera(*, nx: int = 2652, ny: int = 1768, psf_sigma_px=(1.6, 1.7, 1.8
     """
     aperture = math.pi * (35e-3 / 1.4 / 2) ** 2
     params = dict(
-        nx=nx, ny=ny, planes=FOVEON_BANDS, stamp=stamp, adc_bits=12,
-        spectral_model="blackbody", pitch_m=7.8e-6, focal_length_m=35e-3,
-        psf_sigma_px=jnp.asarray(psf_sigma_px, dtype=float), fill_factor=1.0,
-        aperture_m2=aperture, transmittance=0.8, exposure_s=0.400, dark_current_e_s=300.0,
-        dark_log_sigma=0.6, read_noise_e=30.0, pixel_fpn_e=100.0, column_fpn_e=0.0,
-        prnu=0.01, full_well_e=77_000.0, pixel_nonlinearity=0.01 / 0.7,
-        sky_e_s=jnp.asarray(sky_e_s, dtype=float), adc_range_v=1.0, adc_bias_adu=64.0,
-        conversion_gain_v_e=20e-6, adc_nonlinearity_adu=0.0,
+        nx=nx,
+        ny=ny,
+        planes=FOVEON_BANDS,
+        stamp=stamp,
+        adc_bits=12,
+        spectral_model="blackbody",
+        pitch_m=7.8e-6,
+        focal_length_m=35e-3,
+        psf_sigma_px=jnp.asarray(psf_sigma_px, dtype=float),
+        fill_factor=1.0,
+        aperture_m2=aperture,
+        transmittance=0.8,
+        exposure_s=0.400,
+        dark_current_e_s=300.0,
+        dark_log_sigma=0.6,
+        read_noise_e=30.0,
+        pixel_fpn_e=100.0,
+        column_fpn_e=0.0,
+        prnu=0.01,
+        full_well_e=77_000.0,
+        pixel_nonlinearity=0.01 / 0.7,
+        sky_e_s=jnp.asarray(sky_e_s, dtype=float),
+        adc_range_v=1.0,
+        adc_bias_adu=64.0,
+        conversion_gain_v_e=20e-6,
+        adc_nonlinearity_adu=0.0,
     )
     params.update(overrides)
-    params["log10_rate_v0"] = jnp.asarray(response_table(foveon_qe(efficiency),
-                                                         "blackbody"))
+    params["log10_rate_v0"] = jnp.asarray(response_table(foveon_qe(efficiency), "blackbody"))
     return Camera(**params)
-
-
-# --- the fixed pattern ------------------------------------------------------------------------
-
-
-class SensorState(eqx.Module):
-    """A device's fixed pattern (Eq. B.12), drawn once by ``sensor_state``; shared by frames.
-
-    Attributes:
-        dark_e_s: dark current per pixel [e⁻/s] (c_ij), shape ``(P, ny, nx)``, log-normal with
-            mean ``camera.dark_current_e_s``.
-        offset_e: pixel offset FPN [e⁻] (b_ij − mean), ``(P, ny, nx)``.
-        column_e: column-amplifier offsets [e⁻], ``(P, nx)``.
-        gain: PRNU gain a_ij (mean 1), ``(P, ny, nx)``.
-        adc_error_adu: ADC transfer error per output code [ADU], ``(2^bits,)``.
-    """
-
-    dark_e_s: Float[Array, "P ny nx"]
-    offset_e: Float[Array, "P ny nx"]
-    column_e: Float[Array, "P nx"]
-    gain: Float[Array, "P ny nx"]
-    adc_error_adu: Float[Array, " L"]
-
-
-def sensor_state(camera: Camera, key: jax.Array) -> SensorState:
-    """Draw the fixed pattern of ``camera`` from ``key`` (Eq. B.12: a_ij, b_ij, c_ij; column
-    offsets; ADC code errors). Log-normal dark current: ln c ~ N(ln μ − s²/2, s²), so that
-    E[c] = μ = ``dark_current_e_s``."""
-    kd, ko, kc, kg, ka = jax.random.split(key, 5)
-    shape = (camera.n_planes, camera.ny, camera.nx)
-    s = camera.dark_log_sigma
-    mu = camera.dark_current_e_s
-    dark = mu * jnp.exp(s * jax.random.normal(kd, shape) - 0.5 * s * s) if mu > 0 \
-        else jnp.zeros(shape)
-    return SensorState(
-        dark_e_s=dark,
-        offset_e=camera.pixel_fpn_e * jax.random.normal(ko, shape),
-        column_e=camera.column_fpn_e * jax.random.normal(kc, (camera.n_planes, camera.nx)),
-        gain=1.0 + camera.prnu * jax.random.normal(kg, shape),
-        adc_error_adu=camera.adc_nonlinearity_adu * jax.random.normal(ka, (camera.adc_max + 1,)),
-    )
-
-
-def ideal_state(camera: Camera) -> SensorState:
-    """A fixed pattern without non-uniformity: uniform dark current at its mean, no offsets,
-    unit gain, an ideal ADC (for tests and noiseless references)."""
-    shape = (camera.n_planes, camera.ny, camera.nx)
-    return SensorState(jnp.full(shape, camera.dark_current_e_s), jnp.zeros(shape),
-                       jnp.zeros((camera.n_planes, camera.nx)), jnp.ones(shape),
-                       jnp.zeros(camera.adc_max + 1))

@@ -38,8 +38,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..observation_curves import ObservationCurves
-from .camera import Camera, sensor_state, star1000_camera
+from .camera import Camera, star1000_camera
 from .centroids import window_centroid
+from .fixed_pattern import sensor_state
 from .processing import extract_stars
 from .rendering import expected_image_pixels, render_pixels, star_electrons
 
@@ -99,8 +100,12 @@ class CurveSimulation:
         return self.magx_min + self.magx_step * np.arange(n)
 
     def camera(self) -> Camera:
-        return star1000_camera(nx=self.frame, ny=self.frame, column_fpn_e=self.column_fpn_e,
-                               **dict(self.camera_overrides))
+        return star1000_camera(
+            nx=self.frame,
+            ny=self.frame,
+            column_fpn_e=self.column_fpn_e,
+            **dict(self.camera_overrides),
+        )
 
 
 @dataclass(frozen=True)
@@ -140,10 +145,13 @@ class ImageCurves:
             return np.interp(self.magx, self.magx[ok], y[ok])  # holds end values outside
 
         return ObservationCurves.from_table(
-            self.magx, self.detection,
+            self.magx,
+            self.detection,
             np.hypot(fill(self.centroid_rms_px), s.centroid_floor_px),
             np.hypot(fill(self.magnitude_sd), s.magnitude_floor),
-            fill(self.magnitude_bias), step=0.01)
+            fill(self.magnitude_bias),
+            step=0.01,
+        )
 
     def magx_at_detection(self, p: float) -> float:
         """magx [mag] where the (binned, linearly interpolated) detection curve crosses ``p``
@@ -157,13 +165,29 @@ class ImageCurves:
 
     def rows(self) -> list[dict]:
         """The table as rows (for CSV/JSON output)."""
-        return [dict(magx=float(m), n_stars=int(n), n_detected=int(k), detection=float(p),
-                     detection_se=float(e), centroid_rms_px=float(c), magnitude_sd=float(sd),
-                     magnitude_bias=float(b))
-                for m, n, k, p, e, c, sd, b in zip(
-                    self.magx, self.n_stars, self.n_detected, self.detection,
-                    self.detection_se, self.centroid_rms_px, self.magnitude_sd,
-                    self.magnitude_bias, strict=True)]
+        return [
+            dict(
+                magx=float(m),
+                n_stars=int(n),
+                n_detected=int(k),
+                detection=float(p),
+                detection_se=float(e),
+                centroid_rms_px=float(c),
+                magnitude_sd=float(sd),
+                magnitude_bias=float(b),
+            )
+            for m, n, k, p, e, c, sd, b in zip(
+                self.magx,
+                self.n_stars,
+                self.n_detected,
+                self.detection,
+                self.detection_se,
+                self.centroid_rms_px,
+                self.magnitude_sd,
+                self.magnitude_bias,
+                strict=True,
+            )
+        ]
 
 
 def _grid_positions(frame: int, spacing: int) -> np.ndarray:
@@ -187,8 +211,9 @@ def window_b_ref(camera: Camera, key: jax.Array, n: int = 4096, size: int = 3) -
     return float(jnp.mean(jax.vmap(one)(off))) / camera.electrons_per_adu
 
 
-def image_curves(settings: CurveSimulation = CurveSimulation(), seed: int = 0,
-                 progress: bool = False) -> ImageCurves:
+def image_curves(
+    settings: CurveSimulation = CurveSimulation(), seed: int = 0, progress: bool = False
+) -> ImageCurves:
     """Run the image Monte Carlo (see the module docstring) and tabulate the curves.
 
     Deterministic in (settings, seed); a few seconds per 10⁴ stars on a 2-core CPU.
@@ -211,11 +236,11 @@ def image_curves(settings: CurveSimulation = CurveSimulation(), seed: int = 0,
     def frame(k, m):
         k_state, k_pos, k_noise = jax.random.split(k, 3)
         state = sensor_state(camera, k_state)
-        pos = jnp.asarray(grid) + jax.random.uniform(k_pos, grid.shape, minval=-0.5,
-                                                     maxval=0.5)
+        pos = jnp.asarray(grid) + jax.random.uniform(k_pos, grid.shape, minval=-0.5, maxval=0.5)
         live = jnp.isfinite(m)
-        f = render_pixels(camera, pos[:, 0], pos[:, 1], jnp.where(live, m, 99.0), k_noise,
-                          state, mask=live)
+        f = render_pixels(
+            camera, pos[:, 0], pos[:, 1], jnp.where(live, m, 99.0), k_noise, state, mask=live
+        )
         return f.adu[0], pos
 
     frames = jax.jit(jax.vmap(frame))
@@ -224,22 +249,28 @@ def image_curves(settings: CurveSimulation = CurveSimulation(), seed: int = 0,
     batches = range(0, n_frames, s.frames_per_batch)
     if progress:
         from tqdm import tqdm
+
         batches = tqdm(batches, desc="image curves")
     for b0 in batches:
         sl = slice(b0, min(b0 + s.frames_per_batch, n_frames))
         adu, pos = frames(keys[sl], jnp.asarray(slots[sl]))
-        stars = extract_stars(adu, max_stars=2 * per_frame, k_sigma=s.k_sigma,
-                              min_pixels=s.min_pixels, max_pixels=s.max_pixels,
-                              max_lit_pixels=s.frame * s.frame)
+        stars = extract_stars(
+            adu,
+            max_stars=2 * per_frame,
+            k_sigma=s.k_sigma,
+            min_pixels=s.min_pixels,
+            max_pixels=s.max_pixels,
+            max_lit_pixels=s.frame * s.frame,
+        )
         wc = jax.vmap(lambda im, g, bk: window_centroid(im, g, s.window, bk))(
-            adu, pos, stars.background.mean[:, None] * jnp.ones(pos.shape[:2]))
+            adu, pos, stars.background.mean[:, None] * jnp.ones(pos.shape[:2])
+        )
         sx, sy, sm = (np.asarray(a) for a in (stars.x, stars.y, stars.mask))
         p = np.asarray(pos)
         d2 = (sx[:, None, :] - p[..., :1]) ** 2 + (sy[:, None, :] - p[..., 1:]) ** 2
         d2 = np.where(sm[:, None, :], d2, np.inf)
         det.append(d2.min(axis=2) <= s.match_radius_px**2)
-        cen_err.append(np.stack([np.asarray(wc.x) - p[..., 0], np.asarray(wc.y) - p[..., 1]],
-                                -1))
+        cen_err.append(np.stack([np.asarray(wc.x) - p[..., 0], np.asarray(wc.y) - p[..., 1]], -1))
         bright = np.asarray(wc.brightness)
         with np.errstate(invalid="ignore", divide="ignore"):
             mobs.append(np.where(bright > 0, -2.5 * np.log10(bright / b_ref), np.inf))
@@ -262,8 +293,18 @@ def image_curves(settings: CurveSimulation = CurveSimulation(), seed: int = 0,
             if dm.size >= 2:
                 out["sd"][i], out["bias"][i] = dm.std(ddof=1), dm.mean()
     p = n_det / np.maximum(n_st, 1)
-    return ImageCurves(magx, n_st, n_det, p, np.sqrt(p * (1 - p) / np.maximum(n_st, 1)),
-                       out["cen"], out["sd"], out["bias"], b_ref, s)
+    return ImageCurves(
+        magx,
+        n_st,
+        n_det,
+        p,
+        np.sqrt(p * (1 - p) / np.maximum(n_st, 1)),
+        out["cen"],
+        out["sd"],
+        out["bias"],
+        b_ref,
+        s,
+    )
 
 
 @cache

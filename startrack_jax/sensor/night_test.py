@@ -29,7 +29,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..catalog import StarTable
-from .camera import Camera, sensor_state
+from .camera import Camera
+from .fixed_pattern import sensor_state
 from .processing import extract_stars
 from .rendering import StarField, project, render, star_electrons
 
@@ -90,8 +91,9 @@ class NightTestResult:
         """Catalogue B, V, I; mean instrumental b, g, r; their σ; σ of b−r, b−g, g−r."""
         rows = []
         for k, name in enumerate(self.names):
-            row = dict(star=name, B=float(self.b_mag[k]), V=float(self.v_mag[k]),
-                       I=float(self.i_mag[k]))
+            row = dict(
+                star=name, B=float(self.b_mag[k]), V=float(self.v_mag[k]), I=float(self.i_mag[k])
+            )
             for p, plane in enumerate(self.planes):
                 row[plane] = _mean(self.magnitude[k, :, p])
                 row[f"sigma_{plane}"] = _sd(self.magnitude[k, :, p])
@@ -124,11 +126,22 @@ def vega_b_ref(camera: Camera, vega_v: float = 0.03, vega_bv: float = 0.0) -> np
     return DIGITAL_UNIT_SCALE * e / camera.electrons_per_adu
 
 
-def night_test(camera: Camera, table: StarTable, named: dict[str, int], attitude: np.ndarray,
-               key: jax.Array, *, n_frames: int = 8, magnitude_limit: float = 8.0,
-               jitter_px: float = 5.0, match_radius_px: float = 3.0,
-               bias: tuple[int, int] | None = (136, 8), extinction_sigma_mag: float = 0.0,
-               max_stars: int = 2048, max_lit_pixels: int = 400_000) -> NightTestResult:
+def night_test(
+    camera: Camera,
+    table: StarTable,
+    named: dict[str, int],
+    attitude: np.ndarray,
+    key: jax.Array,
+    *,
+    n_frames: int = 8,
+    magnitude_limit: float = 8.0,
+    jitter_px: float = 5.0,
+    match_radius_px: float = 3.0,
+    bias: tuple[int, int] | None = (136, 8),
+    extinction_sigma_mag: float = 0.0,
+    max_stars: int = 2048,
+    max_lit_pixels: int = 400_000,
+) -> NightTestResult:
     """Render, process and match ``n_frames`` frames (see the module docstring).
 
     Args:
@@ -147,8 +160,13 @@ def night_test(camera: Camera, table: StarTable, named: dict[str, int], attitude
     """
     if n_frames < 2:
         raise ValueError("n_frames must be >= 2 (sample standard deviations)")
-    field = StarField.from_table(table, magnitude_limit=magnitude_limit, camera=camera,
-                                 attitude=attitude, margin_px=4 * camera.stamp)
+    field = StarField.from_table(
+        table,
+        magnitude_limit=magnitude_limit,
+        camera=camera,
+        attitude=attitude,
+        margin_px=4 * camera.stamp,
+    )
     ids = np.asarray(field.ids)
     names = tuple(named)
     rows = []
@@ -166,12 +184,15 @@ def night_test(camera: Camera, table: StarTable, named: dict[str, int], attitude
     imag = v - np.asarray(table.colour("V", "I"))[cat]
 
     k_dev, k_jit, k_frames, k_ext = jax.random.split(key, 4)
-    ext = extinction_sigma_mag * np.asarray(jax.random.normal(k_ext, (n_frames,
-                                                                      field.v_mag.shape[0])))
+    ext = extinction_sigma_mag * np.asarray(
+        jax.random.normal(k_ext, (n_frames, field.v_mag.shape[0]))
+    )
     state = sensor_state(camera, k_dev)
     epa = camera.electrons_per_adu
-    dark = camera.adc_bias_adu + (state.dark_e_s * camera.exposure_s + state.offset_e
-                                  + state.column_e[:, None, :]) / epa
+    dark = (
+        camera.adc_bias_adu
+        + (state.dark_e_s * camera.exposure_s + state.offset_e + state.column_e[:, None, :]) / epa
+    )
     b_ref = vega_b_ref(camera)
     p = camera.n_planes
     jit = np.asarray(jax.random.uniform(k_jit, (n_frames, 2), minval=-1, maxval=1)) * jitter_px
@@ -179,16 +200,17 @@ def night_test(camera: Camera, table: StarTable, named: dict[str, int], attitude
     n_pix, xs, mags = (np.full(shape, np.nan) for _ in range(3))
     sig = np.zeros((n_frames, p))
     for f, k in enumerate(jax.random.split(k_frames, n_frames)):
-        a = _small_rotation(-jit[f, 1] * camera.pixel_angle_rad,
-                            jit[f, 0] * camera.pixel_angle_rad) @ attitude
-        seen = StarField(field.vectors, field.v_mag + ext[f], field.temperature, field.mask,
-                         field.ids)
+        a = (
+            _small_rotation(-jit[f, 1] * camera.pixel_angle_rad, jit[f, 0] * camera.pixel_angle_rad)
+            @ attitude
+        )
+        seen = StarField(
+            field.vectors, field.v_mag + ext[f], field.temperature, field.mask, field.ids
+        )
         frame, _ = render(camera, seen, jnp.asarray(a), k, state)
         img = (frame.adu - dark) * DIGITAL_UNIT_SCALE
-        tx, ty, _ = (np.asarray(q) for q in project(camera, field.vectors[rows],
-                                                      jnp.asarray(a)))
-        stars = extract_stars(img, max_stars=max_stars, max_lit_pixels=max_lit_pixels,
-                              bias=bias)
+        tx, ty, _ = (np.asarray(q) for q in project(camera, field.vectors[rows], jnp.asarray(a)))
+        stars = extract_stars(img, max_stars=max_stars, max_lit_pixels=max_lit_pixels, bias=bias)
         sig[f] = np.asarray(stars.background.std)
         sx, sy, sm = (np.asarray(q) for q in (stars.x, stars.y, stars.mask))
         for q in range(p):
@@ -204,5 +226,16 @@ def night_test(camera: Camera, table: StarTable, named: dict[str, int], attitude
     all_planes = np.all(np.isfinite(xs), axis=2)
     for arr in (n_pix, xs, mags):
         arr[~all_planes] = np.nan
-    return NightTestResult(names, camera.planes, v, bmag, imag, all_planes.sum(axis=1), n_pix,
-                           xs, mags, b_ref, sig.mean(axis=0))
+    return NightTestResult(
+        names,
+        camera.planes,
+        v,
+        bmag,
+        imag,
+        all_planes.sum(axis=1),
+        n_pix,
+        xs,
+        mags,
+        b_ref,
+        sig.mean(axis=0),
+    )

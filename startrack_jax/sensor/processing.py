@@ -29,8 +29,15 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 from .segmentation import compact_indices, lit_pixel_components
 
 __all__ = [
-    "Background", "BiasCorrection", "Stars", "correct_column_bias", "estimate_background",
-    "extract_stars", "line_bias", "sample_positions", "trimmed_mean",
+    "Background",
+    "BiasCorrection",
+    "Stars",
+    "correct_column_bias",
+    "estimate_background",
+    "extract_stars",
+    "line_bias",
+    "sample_positions",
+    "trimmed_mean",
 ]
 
 
@@ -44,8 +51,11 @@ def _as_image(image: ArrayLike, name: str = "image") -> Array:
         raise ValueError(f"{name} must be (rows, cols) or (B, rows, cols), got shape {a.shape}")
     if a.size == 0:
         raise ValueError(f"{name} is empty: shape {a.shape}")
-    if not (jnp.issubdtype(a.dtype, jnp.floating) or jnp.issubdtype(a.dtype, jnp.integer)
-            or a.dtype == bool):
+    if not (
+        jnp.issubdtype(a.dtype, jnp.floating)
+        or jnp.issubdtype(a.dtype, jnp.integer)
+        or a.dtype == bool
+    ):
         raise ValueError(f"{name} must be real-valued, got dtype {a.dtype}")
     return a.astype(jnp.float64)
 
@@ -72,8 +82,9 @@ def _check_bias_args(n_along: int, n_sample: int, n_reject: int) -> None:
     sample_positions(n_along, n_sample)  # range check
 
 
-def line_bias(image: Float[Array, "... rows cols"], n_sample: int, n_reject: int,
-              axis: int = -2) -> Float[Array, "... n"]:
+def line_bias(
+    image: Float[Array, "... rows cols"], n_sample: int, n_reject: int, axis: int = -2
+) -> Float[Array, "... n"]:
     """§6.2 bias estimate of every column (``axis=-2``, sampling along rows) or row (``axis=-1``).
 
     For each column, ``n_sample`` pixels at regular intervals along the column
@@ -97,8 +108,7 @@ def _line_bias(image: Array, n_sample: int, n_reject: int, axis: int) -> Array:
     return trimmed_mean(jnp.take(image, idx, axis=axis), n_reject, axis)
 
 
-def trimmed_mean(sample: Float[Array, "..."], n_reject: int, axis: int = -1
-                 ) -> Float[Array, "..."]:
+def trimmed_mean(sample: Float[Array, "..."], n_reject: int, axis: int = -1) -> Float[Array, "..."]:
     """Mean along ``axis`` of ``sample`` without its ``n_reject`` largest entries (static).
 
     For few rejections (≤ 16) the largest entries are removed one at a time (max, mask), which
@@ -128,8 +138,12 @@ class BiasCorrection(NamedTuple):
 
 
 def correct_column_bias(
-    image: Float[ArrayLike, "... rows cols"], n_sample: int = 136, n_reject: int = 8, *,
-    rows: bool = True, return_bias: bool = False,
+    image: Float[ArrayLike, "... rows cols"],
+    n_sample: int = 136,
+    n_reject: int = 8,
+    *,
+    rows: bool = True,
+    return_bias: bool = False,
 ) -> Float[Array, "... rows cols"] | BiasCorrection:
     """Remove column bias (§6.2) and then row bias (§3.6.3) estimated from the image itself.
 
@@ -190,9 +204,12 @@ class Background(NamedTuple):
     threshold: Float[Array, "..."]
 
 
-def estimate_background(image: Float[ArrayLike, "... rows cols"],
-                        grid: tuple[int, int] = (32, 34), n_drop: int = 64,
-                        k_sigma: float | ArrayLike = 5.0) -> Background:
+def estimate_background(
+    image: Float[ArrayLike, "... rows cols"],
+    grid: tuple[int, int] = (32, 34),
+    n_drop: int = 64,
+    k_sigma: float | ArrayLike = 5.0,
+) -> Background:
     """§3.6.3 background level, noise and detection threshold from a sparse grid of samples.
 
     ``grid = (n_r, n_c)`` samples on uniformly spaced rows × columns (``sample_positions``) —
@@ -217,8 +234,9 @@ def estimate_background(image: Float[ArrayLike, "... rows cols"],
     image = _as_image(image)
     n_r, n_c = (int(g) for g in grid)
     if not (1 <= n_r <= image.shape[-2] and 1 <= n_c <= image.shape[-1]):
-        raise ValueError(f"background grid {grid} (rows, cols) must fit in the image "
-                         f"{image.shape[-2:]}")
+        raise ValueError(
+            f"background grid {grid} (rows, cols) must fit in the image {image.shape[-2:]}"
+        )
     if not 0 <= n_drop <= n_r * n_c - 2:
         raise ValueError(f"n_drop must be in [0, {n_r * n_c - 2}] for grid {grid}, got {n_drop}")
     return _background(image, (n_r, n_c), int(n_drop), jnp.asarray(k_sigma, jnp.float64))
@@ -279,10 +297,17 @@ class Stars(NamedTuple):
 
 
 def extract_stars(
-    image: Float[ArrayLike, "... rows cols"], *, max_stars: int = 256,
-    max_lit_pixels: int = 16384, min_pixels: int = 3, max_pixels: int = 200,
-    grid: tuple[int, int] = (32, 34), n_drop: int = 64, k_sigma: float | ArrayLike = 5.0,
-    b_ref: float | ArrayLike = 1.0, bias: tuple[int, int] | None = None,
+    image: Float[ArrayLike, "... rows cols"],
+    *,
+    max_stars: int = 256,
+    max_lit_pixels: int = 16384,
+    min_pixels: int = 3,
+    max_pixels: int = 200,
+    grid: tuple[int, int] = (32, 34),
+    n_drop: int = 64,
+    k_sigma: float | ArrayLike = 5.0,
+    b_ref: float | ArrayLike = 1.0,
+    bias: tuple[int, int] | None = None,
     threshold: float | ArrayLike | None = None,
 ) -> Stars:
     """The §3.6.3 star extractor: (bias) → background → threshold → clusters → centroids.
@@ -323,24 +348,43 @@ def extract_stars(
     if max_stars < 1 or max_lit_pixels < 1:
         raise ValueError("max_stars and max_lit_pixels must be >= 1")
     bkg = estimate_background(image, grid, n_drop, k_sigma)
-    thr = bkg.threshold if threshold is None else jnp.broadcast_to(
-        jnp.asarray(threshold, jnp.float64), bkg.threshold.shape)
+    thr = (
+        bkg.threshold
+        if threshold is None
+        else jnp.broadcast_to(jnp.asarray(threshold, jnp.float64), bkg.threshold.shape)
+    )
     fn = _extract_batch if image.ndim == 3 else _extract_single
-    return fn(image, bkg, thr, jnp.asarray(b_ref, jnp.float64), int(max_stars),
-              int(max_lit_pixels), int(min_pixels), int(max_pixels))
+    return fn(
+        image,
+        bkg,
+        thr,
+        jnp.asarray(b_ref, jnp.float64),
+        int(max_stars),
+        int(max_lit_pixels),
+        int(min_pixels),
+        int(max_pixels),
+    )
 
 
-def _extract_one(image: Array, bkg: Background, thr: Array, b_ref: Array, max_stars: int,
-                 cap: int, min_pixels: int, max_pixels: int) -> Stars:
+def _extract_one(
+    image: Array,
+    bkg: Background,
+    thr: Array,
+    b_ref: Array,
+    max_stars: int,
+    cap: int,
+    min_pixels: int,
+    max_pixels: int,
+) -> Stars:
     h, w = image.shape
     lit = lit_pixel_components(image > thr, cap)
     b_r = bkg.mean
     v = jnp.where(lit.valid, image.reshape(-1)[jnp.minimum(lit.index, h * w - 1)] - b_r, 0.0)
     seg = lit.label  # padding slots carry label == cap: dropped by num_segments
     count = jax.ops.segment_sum(lit.valid.astype(jnp.int32), seg, num_segments=cap)
-    b = jax.ops.segment_sum(v, seg, num_segments=cap)                         # Eq. 3.3
-    s_x = jax.ops.segment_sum(lit.col * v, seg, num_segments=cap)             # Eq. 3.4
-    s_y = jax.ops.segment_sum(lit.row * v, seg, num_segments=cap)             # Eq. 3.5
+    b = jax.ops.segment_sum(v, seg, num_segments=cap)  # Eq. 3.3
+    s_x = jax.ops.segment_sum(lit.col * v, seg, num_segments=cap)  # Eq. 3.4
+    s_y = jax.ops.segment_sum(lit.row * v, seg, num_segments=cap)  # Eq. 3.5
     peak = jax.ops.segment_max(v, seg, num_segments=cap)
     is_root = lit.valid & (lit.label == jnp.arange(cap))
     good = is_root & (count >= min_pixels) & (count <= max_pixels)
@@ -348,21 +392,32 @@ def _extract_one(image: Array, bkg: Background, thr: Array, b_ref: Array, max_st
     mask = jnp.arange(max_stars) < n_stars
     slot = jnp.where(mask, slot, 0)
     bs = jnp.where(mask, b[slot], 1.0)
-    x = jnp.where(mask, s_x[slot] / bs, 0.0)                                   # Eq. 3.6
-    y = jnp.where(mask, s_y[slot] / bs, 0.0)                                   # Eq. 3.7
-    mag = jnp.where(mask, -2.5 * jnp.log10(bs / b_ref), 0.0)                   # Eq. 3.8
+    x = jnp.where(mask, s_x[slot] / bs, 0.0)  # Eq. 3.6
+    y = jnp.where(mask, s_y[slot] / bs, 0.0)  # Eq. 3.7
+    mag = jnp.where(mask, -2.5 * jnp.log10(bs / b_ref), 0.0)  # Eq. 3.8
     return Stars(
-        x=x, y=y, brightness=jnp.where(mask, bs, 0.0), magnitude=mag,
-        n_pixels=jnp.where(mask, count[slot], 0), peak=jnp.where(mask, peak[slot], 0.0),
-        first_pixel=jnp.where(mask, lit.index[slot], 0), mask=mask, n_stars=n_stars,
-        n_clusters=jnp.sum(is_root, dtype=jnp.int32), n_lit=lit.n_lit,
-        overflow=(n_stars > max_stars) | lit.overflow, background=bkg,
-        iterations=lit.iterations)
+        x=x,
+        y=y,
+        brightness=jnp.where(mask, bs, 0.0),
+        magnitude=mag,
+        n_pixels=jnp.where(mask, count[slot], 0),
+        peak=jnp.where(mask, peak[slot], 0.0),
+        first_pixel=jnp.where(mask, lit.index[slot], 0),
+        mask=mask,
+        n_stars=n_stars,
+        n_clusters=jnp.sum(is_root, dtype=jnp.int32),
+        n_lit=lit.n_lit,
+        overflow=(n_stars > max_stars) | lit.overflow,
+        background=bkg,
+        iterations=lit.iterations,
+    )
 
 
 _extract_single = jax.jit(_extract_one, static_argnums=(4, 5, 6, 7))
-_extract_batch = jax.jit(jax.vmap(_extract_one, in_axes=(0, 0, 0, None, None, None, None, None)),
-                         static_argnums=(4, 5, 6, 7))
+_extract_batch = jax.jit(
+    jax.vmap(_extract_one, in_axes=(0, 0, 0, None, None, None, None, None)),
+    static_argnums=(4, 5, 6, 7),
+)
 
 
 # --------------------------------------------------------------------------- §4.4 window

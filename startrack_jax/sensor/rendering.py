@@ -36,7 +36,8 @@ from jaxtyping import Array, Float
 
 from ..catalog import StarTable
 from ..projection import CameraGeometry, vector_to_pixel
-from .camera import SUN_TEMPERATURE_K, Camera, SensorState, sensor_state
+from .camera import SUN_TEMPERATURE_K, Camera
+from .fixed_pattern import SensorState, sensor_state
 
 DEFAULT_DEVICE_KEY = 20170801  # the device a ``state=None`` render uses (a fixed pattern)
 
@@ -60,14 +61,18 @@ class StarField(eqx.Module):
     ids: Array
 
     @classmethod
-    def from_arrays(cls, vectors, v_mag, temperature=None, mask=None, ids=None,
-                    n_max: int | None = None) -> StarField:
+    def from_arrays(
+        cls, vectors, v_mag, temperature=None, mask=None, ids=None, n_max: int | None = None
+    ) -> StarField:
         """A field from arrays; ``n_max`` pads (or refuses to cut) to a fixed length."""
         v = np.asarray(vectors, dtype=float).reshape(-1, 3)
         n = v.shape[0]
         m = np.asarray(v_mag, dtype=float).reshape(n)
-        t = np.full(n, SUN_TEMPERATURE_K) if temperature is None else \
-            np.asarray(temperature, dtype=float).reshape(n)
+        t = (
+            np.full(n, SUN_TEMPERATURE_K)
+            if temperature is None
+            else np.asarray(temperature, dtype=float).reshape(n)
+        )
         k = np.ones(n, bool) if mask is None else np.asarray(mask, bool).reshape(n)
         i = np.arange(n) if ids is None else np.asarray(ids).reshape(n)
         if np.any(k & ~(np.isfinite(m) & np.isfinite(t) & (t > 0))):
@@ -78,17 +83,27 @@ class StarField(eqx.Module):
         if size < n:
             raise ValueError(f"{n} stars do not fit n_max = {size}")
         pad = size - n
-        return cls(jnp.asarray(np.vstack([v, np.tile([0.0, 0.0, 1.0], (pad, 1))])),
-                   jnp.asarray(np.append(np.where(k, m, 99.0), np.full(pad, 99.0))),
-                   jnp.asarray(np.append(np.where(k, t, SUN_TEMPERATURE_K),
-                                         np.full(pad, SUN_TEMPERATURE_K))),
-                   jnp.asarray(np.append(k, np.zeros(pad, bool))),
-                   jnp.asarray(np.append(i, np.full(pad, -1)).astype(np.int64)))
+        return cls(
+            jnp.asarray(np.vstack([v, np.tile([0.0, 0.0, 1.0], (pad, 1))])),
+            jnp.asarray(np.append(np.where(k, m, 99.0), np.full(pad, 99.0))),
+            jnp.asarray(
+                np.append(np.where(k, t, SUN_TEMPERATURE_K), np.full(pad, SUN_TEMPERATURE_K))
+            ),
+            jnp.asarray(np.append(k, np.zeros(pad, bool))),
+            jnp.asarray(np.append(i, np.full(pad, -1)).astype(np.int64)),
+        )
 
     @classmethod
-    def from_table(cls, table: StarTable, *, magnitude_limit: float = np.inf,
-                   camera: Camera | None = None, attitude=None, margin_px: float = 8.0,
-                   n_max: int | None = None) -> StarField:
+    def from_table(
+        cls,
+        table: StarTable,
+        *,
+        magnitude_limit: float = np.inf,
+        camera: Camera | None = None,
+        attitude=None,
+        margin_px: float = 8.0,
+        n_max: int | None = None,
+    ) -> StarField:
         """Stars of ``table`` with V ≤ ``magnitude_limit`` and a V magnitude; with ``camera``
         and ``attitude``, only those that project within ``margin_px`` of the frame. B−V gives
         the temperature (``photometry.temperature_from_colour``, clamped to 2000–30000 K)."""
@@ -98,10 +113,16 @@ class StarField(eqx.Module):
         keep = np.isfinite(v) & (v <= magnitude_limit)
         vec = table.unit_vectors()
         if camera is not None and attitude is not None:
-            x, y, front = (np.asarray(a) for a in project(camera, jnp.asarray(vec),
-                                                          jnp.asarray(attitude)))
-            keep &= front & (x > -margin_px) & (x < camera.nx - 1 + margin_px) & \
-                (y > -margin_px) & (y < camera.ny - 1 + margin_px)
+            x, y, front = (
+                np.asarray(a) for a in project(camera, jnp.asarray(vec), jnp.asarray(attitude))
+            )
+            keep &= (
+                front
+                & (x > -margin_px)
+                & (x < camera.nx - 1 + margin_px)
+                & (y > -margin_px)
+                & (y < camera.ny - 1 + margin_px)
+            )
         idx = np.flatnonzero(keep)
         bv = np.asarray(table.colour("B", "V"), dtype=float)[idx]
         t = np.full(idx.size, SUN_TEMPERATURE_K)
@@ -129,8 +150,9 @@ class RenderTruth(eqx.Module):
     ids: Array
 
 
-def project(camera: Camera, vectors: Float[Array, "n 3"], attitude: Float[Array, "3 3"]
-            ) -> tuple[Array, Array, Array]:
+def project(
+    camera: Camera, vectors: Float[Array, "n 3"], attitude: Float[Array, "3 3"]
+) -> tuple[Array, Array, Array]:
     """Pinhole projection: (x, y) [px] and "in front" (z > 0) of catalogue unit vectors.
 
     The project's one camera model (``projection.CameraGeometry``, here undistorted with the
@@ -148,15 +170,17 @@ def camera_geometry(camera: Camera) -> CameraGeometry:
     return CameraGeometry(camera.nx, camera.ny, camera.focal_length_m / camera.pitch_m)
 
 
-def star_electrons(camera: Camera, v_mag: Float[Array, " n"],
-                   temperature: Float[Array, " n"]) -> Float[Array, "P n"]:
+def star_electrons(
+    camera: Camera, v_mag: Float[Array, " n"], temperature: Float[Array, " n"]
+) -> Float[Array, "P n"]:
     """Photo-electrons per exposure reaching the focal plane (before the fill factor) [e⁻]:
     A τ t 10^(−0.4 V) Q_p(T), ``(P, n)``. Differentiable in both inputs."""
     return (camera.electrons_v0(temperature) * 10.0 ** (-0.4 * jnp.asarray(v_mag))[:, None]).T
 
 
-def pixel_fractions(camera: Camera, centre: Float[Array, " n"], first: Array
-                    ) -> Float[Array, "P n S"]:
+def pixel_fractions(
+    camera: Camera, centre: Float[Array, " n"], first: Array
+) -> Float[Array, "P n S"]:
     """Fraction of a star's light on the active width of pixels ``first … first + S − 1`` along
     one axis, per plane: Φ((j + h − c)/σ) − Φ((j − h − c)/σ), h = √fill/2 [px]."""
     h = 0.5 * math.sqrt(camera.fill_factor)
@@ -166,8 +190,9 @@ def pixel_fractions(camera: Camera, centre: Float[Array, " n"], first: Array
     return ndtr((d + h) / s) - ndtr((d - h) / s)
 
 
-def star_stamps(camera: Camera, x: Float[Array, " n"], y: Float[Array, " n"],
-                electrons: Float[Array, "P n"]) -> tuple[Array, Array, Array]:
+def star_stamps(
+    camera: Camera, x: Float[Array, " n"], y: Float[Array, " n"], electrons: Float[Array, "P n"]
+) -> tuple[Array, Array, Array]:
     """Noiseless stamps [e⁻], ``(P, n, S, S)`` (rows, columns), and their first row/column.
 
     The stamp is centred on the pixel nearest (x, y) (integer origin, no gradient); pixel
@@ -193,13 +218,19 @@ def _scatter(camera: Camera, stamps: Array, r0: Array, c0: Array, keep: Array) -
     ci = cols[None, :, None, :]
     frame = jnp.zeros((p, camera.ny, camera.nx))
     shape = (p,) + rows.shape + (s,)
-    return frame.at[jnp.broadcast_to(pi, shape), jnp.broadcast_to(ri, shape),
-                    jnp.broadcast_to(ci, shape)].add(stamps, mode="drop")
+    return frame.at[
+        jnp.broadcast_to(pi, shape), jnp.broadcast_to(ri, shape), jnp.broadcast_to(ci, shape)
+    ].add(stamps, mode="drop")
 
 
-def expected_image_pixels(camera: Camera, x: Float[Array, " n"], y: Float[Array, " n"],
-                          electrons: Float[Array, "P n"], mask: Array | None = None,
-                          state: SensorState | None = None) -> Float[Array, "P ny nx"]:
+def expected_image_pixels(
+    camera: Camera,
+    x: Float[Array, " n"],
+    y: Float[Array, " n"],
+    electrons: Float[Array, "P n"],
+    mask: Array | None = None,
+    state: SensorState | None = None,
+) -> Float[Array, "P ny nx"]:
     """Noiseless mean photo-electron image of stars at pixel positions (x, y) with
     ``electrons`` [e⁻] each (before the fill factor), × the PRNU gain a_ij of ``state`` if
     given (Eq. B.12, first term). Differentiable in x, y and electrons."""
@@ -210,8 +241,12 @@ def expected_image_pixels(camera: Camera, x: Float[Array, " n"], y: Float[Array,
     return img if state is None else img * state.gain
 
 
-def expected_image(camera: Camera, field: StarField, attitude: Float[Array, "3 3"],
-                   state: SensorState | None = None) -> Float[Array, "P ny nx"]:
+def expected_image(
+    camera: Camera,
+    field: StarField,
+    attitude: Float[Array, "3 3"],
+    state: SensorState | None = None,
+) -> Float[Array, "P ny nx"]:
     """Noiseless mean photo-electron image [e⁻] of ``field`` at ``attitude``
     (``expected_image_pixels`` after ``project``)."""
     x, y, front = project(camera, field.vectors, attitude)
@@ -219,8 +254,9 @@ def expected_image(camera: Camera, field: StarField, attitude: Float[Array, "3 3
     return expected_image_pixels(camera, x, y, e, field.mask & front, state)
 
 
-def sample_electrons(camera: Camera, state: SensorState, signal_e: Float[Array, "P ny nx"],
-                     key: jax.Array) -> Float[Array, "P ny nx"]:
+def sample_electrons(
+    camera: Camera, state: SensorState, signal_e: Float[Array, "P ny nx"], key: jax.Array
+) -> Float[Array, "P ny nx"]:
     """Electrons at the pixel output (Eq. B.12 with noise), ``(P, ny, nx)``:
     Poisson(a_ij (signal + sky t) + c_ij t) (Eq. B.7, B.11), pixel non-linearity
     N − β N²/FW and full-well clip (B.2.10), + read noise N(0, σ_r²) + b_ij + column offset.
@@ -231,12 +267,17 @@ def sample_electrons(camera: Camera, state: SensorState, signal_e: Float[Array, 
     n = jax.random.poisson(k_shot, jnp.maximum(mean, 0.0), mean.shape).astype(float)
     fw = camera.full_well_e
     n = jnp.minimum(n - camera.pixel_nonlinearity * n * n / fw, fw)
-    return n + camera.read_noise_e * jax.random.normal(k_read, n.shape) + state.offset_e + \
-        state.column_e[:, None, :]
+    return (
+        n
+        + camera.read_noise_e * jax.random.normal(k_read, n.shape)
+        + state.offset_e
+        + state.column_e[:, None, :]
+    )
 
 
-def digitise(camera: Camera, state: SensorState, electrons: Float[Array, "..."]
-             ) -> Float[Array, "..."]:
+def digitise(
+    camera: Camera, state: SensorState, electrons: Float[Array, "..."]
+) -> Float[Array, "..."]:
     """ADC (B.2.8): analog level = bias + e⁻ · gain · 2^bits/range [ADU]; the code is the
     rounded level plus the fixed transfer error of its nominal code, clipped to
     [0, 2^bits − 1]. Returns integer-valued floats [ADU]."""
@@ -274,8 +315,13 @@ def _render(camera, field, attitude, key, state):
     return Frame(adu, signal), truth
 
 
-def render(camera: Camera, field: StarField, attitude: Float[Array, "3 3"], key: jax.Array,
-           state: SensorState | None = None) -> tuple[Frame, RenderTruth]:
+def render(
+    camera: Camera,
+    field: StarField,
+    attitude: Float[Array, "3 3"],
+    key: jax.Array,
+    state: SensorState | None = None,
+) -> tuple[Frame, RenderTruth]:
     """Render one noisy frame of ``field`` at ``attitude`` (rows: tracker axes in the
     catalogue frame) with the device ``state``.
 
@@ -299,15 +345,24 @@ def _render_pixels(camera, x, y, electrons, mask, key, state):
     return Frame(digitise(camera, state, sample_electrons(camera, state, signal, key)), signal)
 
 
-def render_pixels(camera: Camera, x: Float[Array, " n"], y: Float[Array, " n"],
-                  v_mag: Float[Array, " n"], key: jax.Array, state: SensorState,
-                  temperature: Float[Array, " n"] | None = None, mask: Array | None = None
-                  ) -> Frame:
+def render_pixels(
+    camera: Camera,
+    x: Float[Array, " n"],
+    y: Float[Array, " n"],
+    v_mag: Float[Array, " n"],
+    key: jax.Array,
+    state: SensorState,
+    temperature: Float[Array, " n"] | None = None,
+    mask: Array | None = None,
+) -> Frame:
     """Render stars given directly in pixel coordinates (x, y) [px] with magnitudes V
     (the Monte Carlo of ``curves`` places stars this way)."""
     x = jnp.asarray(x, dtype=float)
-    t = jnp.full(x.shape, SUN_TEMPERATURE_K) if temperature is None else \
-        jnp.asarray(temperature, dtype=float)
+    t = (
+        jnp.full(x.shape, SUN_TEMPERATURE_K)
+        if temperature is None
+        else jnp.asarray(temperature, dtype=float)
+    )
     mask = jnp.ones(x.shape, bool) if mask is None else jnp.asarray(mask, bool)
     e = star_electrons(camera, jnp.asarray(v_mag, dtype=float), t)
     return _render_pixels(camera, x, jnp.asarray(y, dtype=float), e, mask, key, state)

@@ -55,8 +55,9 @@ class LitPixels(NamedTuple):
     iterations: Int[Array, ""]
 
 
-def compact_indices(flags: Bool[Array, " n"], size: int, chunk: int = 32
-                    ) -> tuple[Int[Array, " size"], Int[Array, ""]]:
+def compact_indices(
+    flags: Bool[Array, " n"], size: int, chunk: int = 32
+) -> tuple[Int[Array, " size"], Int[Array, ""]]:
     """Indices of the true entries of a 1-D boolean array, ascending, padded with ``n`` to
     ``size`` (as ``jnp.nonzero(flags, size=size, fill_value=n)``), and the number of true entries
     (which may exceed ``size``).
@@ -77,8 +78,9 @@ def compact_indices(flags: Bool[Array, " n"], size: int, chunk: int = 32
     c = jnp.minimum(jnp.searchsorted(cum, k, side="right"), chunks.shape[0] - 1)
     rank = k - (cum[c] - count[c])  # 0-based rank of slot k inside its chunk
     bits = chunks[c]  # (size, chunk)
-    within = jnp.argmax(bits & (jnp.cumsum(bits, axis=1, dtype=jnp.int32) == rank[:, None] + 1),
-                        axis=1)
+    within = jnp.argmax(
+        bits & (jnp.cumsum(bits, axis=1, dtype=jnp.int32) == rank[:, None] + 1), axis=1
+    )
     return jnp.where(k < total, c * chunk + within, n).astype(jnp.int32), total
 
 
@@ -121,9 +123,18 @@ def lit_pixel_components(mask: Bool[Array, "h w"], max_pixels: int) -> LitPixels
         return new, jnp.any(new != lab), it + 1
 
     label, _, iterations = lax.while_loop(
-        lambda s: s[1], body, (label0, jnp.bool_(cap > 0), jnp.int32(0)))
-    return LitPixels(index, jnp.where(valid, row, h), jnp.where(valid, col, 0), valid, label,
-                     n_lit, n_lit > cap, iterations)
+        lambda s: s[1], body, (label0, jnp.bool_(cap > 0), jnp.int32(0))
+    )
+    return LitPixels(
+        index,
+        jnp.where(valid, row, h),
+        jnp.where(valid, col, 0),
+        valid,
+        label,
+        n_lit,
+        n_lit > cap,
+        iterations,
+    )
 
 
 class Labels(NamedTuple):

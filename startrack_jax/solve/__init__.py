@@ -21,8 +21,9 @@ FOV_HINT_TOLERANCE = 0.05  # a --fov hint is trusted to ±5 %
 BAND_RATIO = 1.3  # --fov-range is searched in bands of at most this FOV ratio
 
 
-def fov_bands(fov_deg: float | None = None, fov_range_deg: tuple[float, float] | None = None
-              ) -> list[tuple[float, float]]:
+def fov_bands(
+    fov_deg: float | None = None, fov_range_deg: tuple[float, float] | None = None
+) -> list[tuple[float, float]]:
     """FOV bands [deg] to search: one of ±``FOV_HINT_TOLERANCE`` around a hint, or the range
     cut into geometric bands of ratio ≤ ``BAND_RATIO`` (the hint's band first)."""
     if (fov_deg is None) == (fov_range_deg is None):
@@ -39,17 +40,37 @@ def fov_bands(fov_deg: float | None = None, fov_range_deg: tuple[float, float] |
     return [(lo * r**i, lo * r ** (i + 1)) for i in range(n)]
 
 
-def solver_databases(shape: tuple[int, int], *, fov_deg: float | None = None,
-                     fov_range_deg: tuple[float, float] | None = None, epoch: float,
-                     cache_dir=None, catalog_path: str | None = None) -> list[SolverDatabase]:
+def solver_databases(
+    shape: tuple[int, int],
+    *,
+    fov_deg: float | None = None,
+    fov_range_deg: tuple[float, float] | None = None,
+    epoch: float,
+    cache_dir=None,
+    catalog_path: str | None = None,
+) -> list[SolverDatabase]:
     """The cached databases for a frame of ``shape`` (rows, cols) and a FOV hint or range."""
     h, w = shape
-    return [load_solver_database(lo, hi, h / w, epoch, cache_dir=cache_dir,
-                                 catalog_path=catalog_path)
-            for lo, hi in fov_bands(fov_deg, fov_range_deg)]
+    return [
+        load_solver_database(lo, hi, h / w, epoch, cache_dir=cache_dir, catalog_path=catalog_path)
+        for lo, hi in fov_bands(fov_deg, fov_range_deg)
+    ]
 
 
-__all__ = ["ExtractedStars", "FrameData", "ImageError", "Solution", "SolverConfig",
-           "SolverDatabase", "build_solver_database", "extract_real_stars", "fov_bands",
-           "load_solver_database", "read_image", "sky_angles", "solve_image", "solve_stars",
-           "solver_databases"]
+__all__ = [
+    "ExtractedStars",
+    "FrameData",
+    "ImageError",
+    "Solution",
+    "SolverConfig",
+    "SolverDatabase",
+    "build_solver_database",
+    "extract_real_stars",
+    "fov_bands",
+    "load_solver_database",
+    "read_image",
+    "sky_angles",
+    "solve_image",
+    "solve_stars",
+    "solver_databases",
+]

@@ -91,8 +91,9 @@ def diagonal_deg(fov_deg: float, aspect: float) -> float:
     return math.degrees(2 * math.atan(t * math.hypot(1.0, aspect)))
 
 
-def magnitude_for_density(v_magnitudes: np.ndarray, stars_per_field: float, fov_deg: float,
-                          aspect: float) -> float:
+def magnitude_for_density(
+    v_magnitudes: np.ndarray, stars_per_field: float, fov_deg: float, aspect: float
+) -> float:
     """V limit at which a field of ``fov_deg`` × ``aspect·fov_deg`` holds ``stars_per_field``
     stars on average, from Eq. 3.1 fitted on ``v_magnitudes`` (V 3 … 8)."""
     a, b = star_count_fit(v_magnitudes, 3.0, 8.0)
@@ -109,8 +110,9 @@ def _pairs(vectors: np.ndarray, min_sep: float, max_sep: float):
     chord = 2 * math.sin(max_sep / 2)
     ij = cKDTree(vectors).query_pairs(chord * (1 + 1e-9), output_type="ndarray")
     ij = np.sort(ij.reshape(-1, 2), axis=1)
-    theta = np.arccos(np.clip(np.einsum("ij,ij->i", vectors[ij[:, 0]], vectors[ij[:, 1]]),
-                              -1.0, 1.0))
+    theta = np.arccos(
+        np.clip(np.einsum("ij,ij->i", vectors[ij[:, 0]], vectors[ij[:, 1]]), -1.0, 1.0)
+    )
     keep = (theta >= min_sep) & (theta <= max_sep)
     ij, theta = ij[keep], theta[keep]
     order = np.argsort(theta, kind="stable")
@@ -126,10 +128,17 @@ def _neighbour_table(n: int, ij: np.ndarray, theta: np.ndarray):
     return ptr, other[order], th[order], star[order] * KEY_STRIDE + th[order]
 
 
-def build_solver_database(table: StarTable, fov_lo_deg: float, fov_hi_deg: float,
-                          aspect: float, epoch: float, *, stars_per_field: float = 10.0,
-                          verify_depth_mag: float = 1.5, min_sep_deg: float = 0.1
-                          ) -> SolverDatabase:
+def build_solver_database(
+    table: StarTable,
+    fov_lo_deg: float,
+    fov_hi_deg: float,
+    aspect: float,
+    epoch: float,
+    *,
+    stars_per_field: float = 10.0,
+    verify_depth_mag: float = 1.5,
+    min_sep_deg: float = 0.1,
+) -> SolverDatabase:
     """Build the databases (module docstring) from a catalogue with V magnitudes."""
     if not 0 < fov_lo_deg <= fov_hi_deg < 120:
         raise ValueError(f"need 0 < fov_lo <= fov_hi < 120 deg, got {fov_lo_deg}, {fov_hi_deg}")
@@ -147,12 +156,27 @@ def build_solver_database(table: StarTable, fov_lo_deg: float, fov_hi_deg: float
     ij, theta = _pairs(vec[bright], math.radians(min_sep_deg), max_sep)
     ptr, nbr, nth, key = _neighbour_table(int(bright.sum()), ij, theta)
     return SolverDatabase(
-        fov_lo_deg=float(fov_lo_deg), fov_hi_deg=float(fov_hi_deg), aspect=float(aspect),
-        magnitude_limit=float(m_lim), verify_magnitude_limit=float(m_ver), epoch=float(epoch),
-        min_sep_deg=float(min_sep_deg), vectors=vec[bright], ids=ids[bright],
-        magnitudes=v[bright], pair_theta=theta, pair_i=ij[:, 0].copy(), pair_j=ij[:, 1].copy(),
-        nbr_ptr=ptr, nbr_star=nbr, nbr_theta=nth, nbr_key=key, verify_vectors=vec, verify_ids=ids,
-        verify_magnitudes=v)
+        fov_lo_deg=float(fov_lo_deg),
+        fov_hi_deg=float(fov_hi_deg),
+        aspect=float(aspect),
+        magnitude_limit=float(m_lim),
+        verify_magnitude_limit=float(m_ver),
+        epoch=float(epoch),
+        min_sep_deg=float(min_sep_deg),
+        vectors=vec[bright],
+        ids=ids[bright],
+        magnitudes=v[bright],
+        pair_theta=theta,
+        pair_i=ij[:, 0].copy(),
+        pair_j=ij[:, 1].copy(),
+        nbr_ptr=ptr,
+        nbr_star=nbr,
+        nbr_theta=nth,
+        nbr_key=key,
+        verify_vectors=vec,
+        verify_ids=ids,
+        verify_magnitudes=v,
+    )
 
 
 def _catalogue_key(path: str | None) -> dict:
@@ -170,45 +194,67 @@ def default_cache_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "startrack-jax"
 
 
-def load_solver_database(fov_lo_deg: float, fov_hi_deg: float, aspect: float, epoch: float, *,
-                         catalog_path: str | None = None, cache_dir: str | Path | None = None,
-                         stars_per_field: float = 10.0, verify_depth_mag: float = 1.5,
-                         min_sep_deg: float = 0.1) -> SolverDatabase:
+def load_solver_database(
+    fov_lo_deg: float,
+    fov_hi_deg: float,
+    aspect: float,
+    epoch: float,
+    *,
+    catalog_path: str | None = None,
+    cache_dir: str | Path | None = None,
+    stars_per_field: float = 10.0,
+    verify_depth_mag: float = 1.5,
+    min_sep_deg: float = 0.1,
+) -> SolverDatabase:
     """The database for these parameters from the cache, built (and cached) if absent.
 
     ``catalog_path``: a Hipparcos-2 ``hip2.dat`` (default: the packaged copy). ``cache_dir``:
     where databases are kept (default ``default_cache_dir()``); ``False`` disables caching.
     """
-    params = {"format": FORMAT_VERSION, "catalog": _catalogue_key(catalog_path),
-              "fov": [round(float(fov_lo_deg), 6), round(float(fov_hi_deg), 6)],
-              "aspect": round(float(aspect), 6), "epoch": round(float(epoch), 4),
-              "stars_per_field": float(stars_per_field), "depth": float(verify_depth_mag),
-              "min_sep": float(min_sep_deg)}
+    params = {
+        "format": FORMAT_VERSION,
+        "catalog": _catalogue_key(catalog_path),
+        "fov": [round(float(fov_lo_deg), 6), round(float(fov_hi_deg), 6)],
+        "aspect": round(float(aspect), 6),
+        "epoch": round(float(epoch), 4),
+        "stars_per_field": float(stars_per_field),
+        "depth": float(verify_depth_mag),
+        "min_sep": float(min_sep_deg),
+    }
     key = hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:24]
-    build = dict(stars_per_field=stars_per_field, verify_depth_mag=verify_depth_mag,
-                 min_sep_deg=min_sep_deg)
+    build = dict(
+        stars_per_field=stars_per_field, verify_depth_mag=verify_depth_mag, min_sep_deg=min_sep_deg
+    )
     if cache_dir is False:
-        return build_solver_database(load_hipparcos2(catalog_path), fov_lo_deg, fov_hi_deg,
-                                     aspect, epoch, **build)
+        return build_solver_database(
+            load_hipparcos2(catalog_path), fov_lo_deg, fov_hi_deg, aspect, epoch, **build
+        )
     folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     path = folder / f"solver-db-{key}.npz"
     if path.is_file():
         try:
             with np.load(path, allow_pickle=False) as z:
                 if str(z["key"]) == key:
-                    return SolverDatabase(**{f.name: (z[f.name] if z[f.name].ndim else
-                                                      float(z[f.name])) for f in fields(
-                                                          SolverDatabase)})
+                    return SolverDatabase(
+                        **{
+                            f.name: (z[f.name] if z[f.name].ndim else float(z[f.name]))
+                            for f in fields(SolverDatabase)
+                        }
+                    )
         except (OSError, ValueError, KeyError):
             pass  # a damaged cache file is rebuilt below
-    db = build_solver_database(load_hipparcos2(catalog_path), fov_lo_deg, fov_hi_deg, aspect,
-                               epoch, **build)
+    db = build_solver_database(
+        load_hipparcos2(catalog_path), fov_lo_deg, fov_hi_deg, aspect, epoch, **build
+    )
     folder.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=".solver-db-", suffix=".npz")
     try:
         with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, key=np.asarray(key), **{f.name: getattr(db, f.name)
-                                                for f in fields(SolverDatabase)})
+            np.savez(
+                fh,
+                key=np.asarray(key),
+                **{f.name: getattr(db, f.name) for f in fields(SolverDatabase)},
+            )
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -217,5 +263,11 @@ def load_solver_database(fov_lo_deg: float, fov_hi_deg: float, aspect: float, ep
     return db
 
 
-__all__ = ["SolverDatabase", "build_solver_database", "default_cache_dir", "diagonal_deg",
-           "load_solver_database", "magnitude_for_density"]
+__all__ = [
+    "SolverDatabase",
+    "build_solver_database",
+    "default_cache_dir",
+    "diagonal_deg",
+    "load_solver_database",
+    "magnitude_for_density",
+]

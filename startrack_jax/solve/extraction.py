@@ -60,9 +60,16 @@ class ExtractedStars:
         return np.stack([self.x, self.y], axis=1)
 
     def select(self, index) -> ExtractedStars:
-        return ExtractedStars(self.x[index], self.y[index], self.flux[index], self.peak[index],
-                              self.n_pixels[index], self.saturated[index], self.background,
-                              self.noise)
+        return ExtractedStars(
+            self.x[index],
+            self.y[index],
+            self.flux[index],
+            self.peak[index],
+            self.n_pixels[index],
+            self.saturated[index],
+            self.background,
+            self.noise,
+        )
 
 
 def _interpolation_matrix(n: int, m: int) -> np.ndarray:
@@ -85,7 +92,7 @@ def background_mesh(image: np.ndarray, cell: int = 32) -> tuple[np.ndarray, np.n
     h, w = image.shape
     gy, gx = max(h // cell, 1), max(w // cell, 1)
     cy, cx = h // gy, w // gx
-    sub = image[:gy * cy:2, :gx * cx:2]
+    sub = image[: gy * cy : 2, : gx * cx : 2]
     s = sub.reshape(gy, sub.shape[0] // gy, gx, sub.shape[1] // gx).transpose(0, 2, 1, 3)
     s = s.reshape(gy, gx, -1)
     n = s.shape[-1]
@@ -98,9 +105,16 @@ def background_mesh(image: np.ndarray, cell: int = 32) -> tuple[np.ndarray, np.n
     return mu, sigma
 
 
-def extract_real_stars(image: np.ndarray, saturation: float = np.inf, *, k_sigma: float = 4.0,
-                       min_pixels: int = 3, max_pixels: int = 5000, cell: int = 32,
-                       max_stars: int | None = None) -> ExtractedStars:
+def extract_real_stars(
+    image: np.ndarray,
+    saturation: float = np.inf,
+    *,
+    k_sigma: float = 4.0,
+    min_pixels: int = 3,
+    max_pixels: int = 5000,
+    cell: int = 32,
+    max_stars: int | None = None,
+) -> ExtractedStars:
     """Stars of a real frame (module docstring), brightest first.
 
     Args:
@@ -115,8 +129,9 @@ def extract_real_stars(image: np.ndarray, saturation: float = np.inf, *, k_sigma
     """
     a = np.asarray(image)
     if a.ndim != 2 or min(a.shape) < cell:
-        raise ValueError(f"image must be (rows, cols) with at least {cell} pixels per side, "
-                         f"got shape {a.shape}")
+        raise ValueError(
+            f"image must be (rows, cols) with at least {cell} pixels per side, got shape {a.shape}"
+        )
     if not (k_sigma > 0 and 1 <= min_pixels <= max_pixels and cell >= 4):
         raise ValueError("need k_sigma > 0, 1 <= min_pixels <= max_pixels and cell >= 4")
     a = a.astype(np.float32)
@@ -131,17 +146,25 @@ def extract_real_stars(image: np.ndarray, saturation: float = np.inf, *, k_sigma
     labels, n = ndimage.label(lit, structure=np.ones((3, 3), bool))
     empty = np.zeros(0)
     if n == 0:
-        return ExtractedStars(empty, empty, empty, empty, np.zeros(0, np.int64),
-                              np.zeros(0, bool), float(np.median(mu)), float(np.median(sigma)))
+        return ExtractedStars(
+            empty,
+            empty,
+            empty,
+            empty,
+            np.zeros(0, np.int64),
+            np.zeros(0, bool),
+            float(np.median(mu)),
+            float(np.median(sigma)),
+        )
     pix = np.flatnonzero(lit)
     lab = labels.ravel()[pix]
     rows, cols = np.divmod(pix, w)
     value = a.ravel()[pix]
     v = value - (wy[rows] * (wx[cols] @ mu.T)).sum(axis=1)  # background at each lit pixel
     count = np.bincount(lab, minlength=n + 1)[1:]
-    flux = np.bincount(lab, weights=v, minlength=n + 1)[1:]                   # Eq. 3.3
-    sx = np.bincount(lab, weights=v * cols, minlength=n + 1)[1:]              # Eq. 3.4
-    sy = np.bincount(lab, weights=v * rows, minlength=n + 1)[1:]              # Eq. 3.5
+    flux = np.bincount(lab, weights=v, minlength=n + 1)[1:]  # Eq. 3.3
+    sx = np.bincount(lab, weights=v * cols, minlength=n + 1)[1:]  # Eq. 3.4
+    sy = np.bincount(lab, weights=v * rows, minlength=n + 1)[1:]  # Eq. 3.5
     peak = np.full(n + 1, -np.inf)
     np.maximum.at(peak, lab, value)
     peak = peak[1:]
@@ -151,13 +174,20 @@ def extract_real_stars(image: np.ndarray, saturation: float = np.inf, *, k_sigma
     if max_stars is not None:
         idx = idx[:max_stars]
     return ExtractedStars(
-        x=sx[idx] / flux[idx], y=sy[idx] / flux[idx], flux=flux[idx],               # Eq. 3.6–3.7
-        peak=peak[idx], n_pixels=count[idx], saturated=peak[idx] >= saturation,
-        background=float(np.median(mu)), noise=float(np.median(sigma)))
+        x=sx[idx] / flux[idx],
+        y=sy[idx] / flux[idx],
+        flux=flux[idx],  # Eq. 3.6–3.7
+        peak=peak[idx],
+        n_pixels=count[idx],
+        saturated=peak[idx] >= saturation,
+        background=float(np.median(mu)),
+        noise=float(np.median(sigma)),
+    )
 
 
-def thesis_stars(image: np.ndarray, saturation: float = np.inf, *, k_sigma: float = 5.0,
-                 max_stars: int = 256) -> ExtractedStars:
+def thesis_stars(
+    image: np.ndarray, saturation: float = np.inf, *, k_sigma: float = 5.0, max_stars: int = 256
+) -> ExtractedStars:
     """The §3.6.3 extractor (``sensor.extract_stars``: 32 × 34 background samples less the 64
     brightest, μ + 5σ, clusters of 3–200 pixels) as ``ExtractedStars``, brightest first."""
     from ..sensor.processing import extract_stars
@@ -168,9 +198,16 @@ def thesis_stars(image: np.ndarray, saturation: float = np.inf, *, k_sigma: floa
     order = np.argsort(-flux, kind="stable")
     b_r = float(np.asarray(st.background.mean))
     peak = (np.asarray(st.peak)[keep] + b_r)[order]
-    return ExtractedStars(np.asarray(st.x)[keep][order], np.asarray(st.y)[keep][order],
-                          flux[order], peak, np.asarray(st.n_pixels)[keep][order],
-                          peak >= saturation, b_r, float(np.asarray(st.background.std)))
+    return ExtractedStars(
+        np.asarray(st.x)[keep][order],
+        np.asarray(st.y)[keep][order],
+        flux[order],
+        peak,
+        np.asarray(st.n_pixels)[keep][order],
+        peak >= saturation,
+        b_r,
+        float(np.asarray(st.background.std)),
+    )
 
 
 __all__ = ["ExtractedStars", "background_mesh", "extract_real_stars", "thesis_stars"]

@@ -11,7 +11,7 @@ Model, and what is assumed:
 * **PSF**: a Gaussian whose σ [px] is the median second moment of the brighter half of the
   unsaturated matched stars in a 7 × 7 window (each star's local background — the median of
   a 13 × 13 window's border — subtracted, pixelation's 1/12 px² removed).
-* **Centroid bound**: ``sensor.processing.pixelated_centroid_crb`` (Poisson, pixelated
+* **Centroid bound**: ``sensor.centroids.pixelated_centroid_crb`` (Poisson, pixelated
   Gaussian PSF, the star's local background b) for each matched star at its position; the
   star's information per axis is F_i = 1/(σ_CRB,i · α)² with α the pixel angle [rad].
 * **Attitude bound**: θ_rms,min = √tr F⁻¹ with F = Σ F_i (I − r_i r_iᵀ) (Eq. 7.20–7.22,
@@ -66,7 +66,7 @@ def local_background(image: np.ndarray, xy: np.ndarray) -> np.ndarray:
     for s, (x, y) in enumerate(xy):
         cx = min(max(int(round(x)), half), w - 1 - half)
         cy = min(max(int(round(y)), half), h - 1 - half)
-        win = image[cy - half:cy + half + 1, cx - half:cx + half + 1]
+        win = image[cy - half : cy + half + 1, cx - half : cx + half + 1]
         out[s] = np.median(np.concatenate([win[0], win[-1], win[1:-1, 0], win[1:-1, -1]]))
     return out
 
@@ -82,7 +82,7 @@ def psf_sigma(image: np.ndarray, xy: np.ndarray, background: np.ndarray) -> floa
         cx, cy = int(round(x)), int(round(y))
         if not (half <= cx < w - half and half <= cy < h - half):
             continue
-        patch = image[cy - half:cy + half + 1, cx - half:cx + half + 1] - b
+        patch = image[cy - half : cy + half + 1, cx - half : cx + half + 1] - b
         total = patch.sum()
         if total <= 0:
             continue
@@ -112,16 +112,18 @@ def frame_bound(image: np.ndarray, solution: Solution, stars: ExtractedStars) ->
     ok = ~stars.saturated[solution.matched_index]
     xy = solution.matched_xy
     local = local_background(img, xy)
-    bright = ok & (stars.flux[solution.matched_index] >= np.median(
-        stars.flux[solution.matched_index][ok]))
+    bright = ok & (
+        stars.flux[solution.matched_index] >= np.median(stars.flux[solution.matched_index][ok])
+    )
     sigma_psf = psf_sigma(img, xy[bright], local[bright])
     flux_e = stars.flux[solution.matched_index] / gain
     sx, sy = pixelated_centroid_crb(flux_e, sigma_psf, xy[:, 0], xy[:, 1], local / gain)
     crb_px = np.sqrt((np.asarray(sx) ** 2 + np.asarray(sy) ** 2) / 2)
     alpha = 1.0 / solution.focal_px  # pixel angle at the centre [rad]
     crb_arcsec = np.degrees(crb_px * alpha) * 3600
-    g = CameraGeometry(solution.width, solution.height, solution.focal_px, k1=solution.k1,
-                       k2=solution.k2)
+    g = CameraGeometry(
+        solution.width, solution.height, solution.focal_px, k1=solution.k1, k2=solution.k2
+    )
     rays = np.asarray(pixel_to_vector(g, xy)) @ np.asarray(solution.attitude)  # sky frame
     info = 1.0 / (crb_px * alpha) ** 2
     theta_min = float(bound.theta_rms(bound.attitude_fisher(rays[ok], info[ok])))
@@ -131,8 +133,17 @@ def frame_bound(image: np.ndarray, solution: Solution, stars: ExtractedStars) ->
     theta_fit = sigma_res * float(np.sqrt(np.trace(np.linalg.inv(geometry))))
     residual = np.sqrt(np.mean(res**2, axis=1))
     ratio = float(np.sqrt(np.mean(residual[ok] ** 2)) / np.sqrt(np.mean(crb_arcsec[ok] ** 2)))
-    return FrameBound(gain, level / gain, sigma_psf, flux_e, crb_arcsec, residual,
-                      math.degrees(theta_min) * 3600, theta_fit, ratio)
+    return FrameBound(
+        gain,
+        level / gain,
+        sigma_psf,
+        flux_e,
+        crb_arcsec,
+        residual,
+        math.degrees(theta_min) * 3600,
+        theta_fit,
+        ratio,
+    )
 
 
 __all__ = ["FrameBound", "frame_bound", "psf_sigma"]

@@ -45,8 +45,9 @@ def _luminance(a: np.ndarray, path: Path) -> np.ndarray:
     if a.ndim == 3 and a.shape[-1] == 2:  # grey + alpha
         return a[..., 0].astype(np.float64)
     if a.ndim != 2:
-        raise ImageError(f"{path}: expected a 2-D (rows, cols) frame or colour planes, got "
-                         f"shape {a.shape}")
+        raise ImageError(
+            f"{path}: expected a 2-D (rows, cols) frame or colour planes, got shape {a.shape}"
+        )
     return a.astype(np.float64)
 
 
@@ -118,8 +119,10 @@ def read_image(path: str | Path) -> FrameData:
     if pixels.size == 0:
         raise ImageError(f"{path}: empty image")
     if min(pixels.shape) < MIN_SIDE:
-        raise ImageError(f"{path}: {pixels.shape[1]} x {pixels.shape[0]} pixels is too small "
-                         f"(at least {MIN_SIDE} per side)")
+        raise ImageError(
+            f"{path}: {pixels.shape[1]} x {pixels.shape[0]} pixels is too small "
+            f"(at least {MIN_SIDE} per side)"
+        )
     if not np.all(np.isfinite(pixels)):
         raise ImageError(f"{path}: {int(np.sum(~np.isfinite(pixels)))} non-finite pixels")
     return FrameData(pixels=pixels, saturation=float(sat), path=str(path))

@@ -26,26 +26,52 @@ def plot_overlay(image: np.ndarray, solution: Solution, databases=(), ax=None):
     lo, hi = np.percentile(image, [1, 99.7])
     ax.imshow(image, cmap="gray", vmin=lo, vmax=hi, origin="upper")
     if solution.solved:
-        g = CameraGeometry(solution.width, solution.height, solution.focal_px,
-                           k1=solution.k1, k2=solution.k2)
+        g = CameraGeometry(
+            solution.width, solution.height, solution.focal_px, k1=solution.k1, k2=solution.k2
+        )
         for db in databases[:1]:
             xy, inside = project(g, solution.attitude, db.verify_vectors)
             xy, inside = np.asarray(xy), np.asarray(inside)
-            ax.plot(xy[inside, 0], xy[inside, 1], "o", mfc="none", mec="tab:blue", ms=9,
-                    alpha=0.6, label="catalogue (predicted)")
+            ax.plot(
+                xy[inside, 0],
+                xy[inside, 1],
+                "o",
+                mfc="none",
+                mec="tab:blue",
+                ms=9,
+                alpha=0.6,
+                label="catalogue (predicted)",
+            )
         mxy = solution.matched_xy
         ax.plot(mxy[:, 0], mxy[:, 1], "+", color="tab:orange", ms=10, label="matched centroid")
         res = solution.matched_residuals_arcsec * RESIDUAL_MAGNIFICATION / 3600
         scale = np.degrees(1 / solution.focal_px)  # deg per px at the centre
-        ax.quiver(mxy[:, 0], mxy[:, 1], res[:, 0] / scale, res[:, 1] / scale, angles="xy",
-                  scale_units="xy", scale=1, color="tab:red", width=0.002,
-                  label=f"residual ×{RESIDUAL_MAGNIFICATION:g}")
+        ax.quiver(
+            mxy[:, 0],
+            mxy[:, 1],
+            res[:, 0] / scale,
+            res[:, 1] / scale,
+            angles="xy",
+            scale_units="xy",
+            scale=1,
+            color="tab:red",
+            width=0.002,
+            label=f"residual ×{RESIDUAL_MAGNIFICATION:g}",
+        )
         for (x, y), hip in zip(mxy, solution.matched_ids):
-            ax.annotate(f"HIP {hip}", (x, y), xytext=(6, -6), textcoords="offset points",
-                        color="yellow", fontsize=7)
-        ax.set_title(f"RA {solution.ra_deg:.4f}°  Dec {solution.dec_deg:.4f}°  roll "
-                     f"{solution.roll_deg:.2f}°  FOV {solution.fov_deg:.3f}°  "
-                     f"{solution.n_matches} stars  RMSE {solution.rmse_arcsec:.1f}″")
+            ax.annotate(
+                f"HIP {hip}",
+                (x, y),
+                xytext=(6, -6),
+                textcoords="offset points",
+                color="yellow",
+                fontsize=7,
+            )
+        ax.set_title(
+            f"RA {solution.ra_deg:.4f}°  Dec {solution.dec_deg:.4f}°  roll "
+            f"{solution.roll_deg:.2f}°  FOV {solution.fov_deg:.3f}°  "
+            f"{solution.n_matches} stars  RMSE {solution.rmse_arcsec:.1f}″"
+        )
         ax.legend(loc="lower right", fontsize=8)
     else:
         ax.set_title(solution.status)

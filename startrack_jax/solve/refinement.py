@@ -55,9 +55,18 @@ def _model(params, width, height, f0):
 
 
 @functools.partial(jax.jit, static_argnames=("width", "height", "fit_k1", "fit_k2"))
-def refine(attitude: Float[Array, "3 3"], focal_px: Array, xy: Float[Array, "n 2"],
-           catalog_vectors: Float[Array, "n 3"], weights: Float[Array, " n"], *, width: int,
-           height: int, fit_k1: bool = True, fit_k2: bool = False) -> Refined:
+def refine(
+    attitude: Float[Array, "3 3"],
+    focal_px: Array,
+    xy: Float[Array, "n 2"],
+    catalog_vectors: Float[Array, "n 3"],
+    weights: Float[Array, " n"],
+    *,
+    width: int,
+    height: int,
+    fit_k1: bool = True,
+    fit_k2: bool = False,
+) -> Refined:
     """Least-squares refinement (module docstring) of matched stars ``xy`` ↔ ``catalog_vectors``
     (weight 0: padding)."""
     w = jnp.sqrt(weights)[:, None]
@@ -84,7 +93,7 @@ def refine(attitude: Float[Array, "3 3"], focal_px: Array, xy: Float[Array, "n 2
     res = d[:, :2]
     wsum = jnp.maximum(jnp.sum(weights), 1.0)
     rmse_xy = jnp.sqrt(jnp.sum(weights[:, None] * res * res, axis=0) / wsum) / ARCSEC
-    return Refined(att, g.focal_px, g.k1, g.k2, res, rmse_xy, jnp.sqrt(jnp.sum(rmse_xy ** 2)))
+    return Refined(att, g.focal_px, g.k1, g.k2, res, rmse_xy, jnp.sqrt(jnp.sum(rmse_xy**2)))
 
 
 def pad(n_max: int, xy, vectors, weights) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -76,8 +76,16 @@ class Solution:
     def summary(self, file: str) -> dict:
         """The CLI's JSON line: file, status, ra_deg, dec_deg, roll_deg, fov_deg, n_matches,
         false_match_probability, rmse_arcsec, time_s (None where not solved)."""
-        keys = ("ra_deg", "dec_deg", "roll_deg", "fov_deg", "n_matches",
-                "false_match_probability", "rmse_arcsec", "time_s")
+        keys = (
+            "ra_deg",
+            "dec_deg",
+            "roll_deg",
+            "fov_deg",
+            "n_matches",
+            "false_match_probability",
+            "rmse_arcsec",
+            "time_s",
+        )
         out = {"file": file, "status": self.status}
         out.update({k: (getattr(self, k) if self.solved else None) for k in keys})
         return out
@@ -98,7 +106,7 @@ class Solution:
         ra = math.radians(self.ra_deg)
         east = np.array([-math.sin(ra), math.cos(ra), 0.0])
         north = np.cross(b, east)
-        e_t, n_t = a @ east, a @ north          # sky axes in the tracker frame
+        e_t, n_t = a @ east, a @ north  # sky axes in the tracker frame
         f = self.focal_px
         cd = np.degrees(np.array([[e_t[0], e_t[1]], [n_t[0], n_t[1]]])) / f
         cx, cy = (self.width - 1) / 2, (self.height - 1) / 2

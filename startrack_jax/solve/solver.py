@@ -111,9 +111,17 @@ def _padded(xy: np.ndarray, n: int) -> tuple[jnp.ndarray, jnp.ndarray]:
     return jnp.asarray(xy_pad), jnp.arange(N_PAD) < n
 
 
-def _search(db: SolverDatabase, xy: np.ndarray, kernel, width: int, height: int,
-            f_lo: float, f_hi: float, cfg: SolverConfig, trials: int
-            ) -> tuple[_Best | None, int]:
+def _search(
+    db: SolverDatabase,
+    xy: np.ndarray,
+    kernel,
+    width: int,
+    height: int,
+    f_lo: float,
+    f_hi: float,
+    cfg: SolverConfig,
+    trials: int,
+) -> tuple[_Best | None, int]:
     """Steps 2–3 for one kernel in one FOV band: the best hypothesis if it is below
     ``candidate_probability``, and the updated hypothesis count."""
     n = min(len(xy), cfg.n_verify_stars)
@@ -127,33 +135,53 @@ def _search(db: SolverDatabase, xy: np.ndarray, kernel, width: int, height: int,
         return None, trials
     focal = tri.focal_px[ok]
     obs = np.asarray(tri.obs)
-    rays = np.stack([np.asarray(pixel_to_vector(CameraGeometry(width, height, f), xy[obs]))
-                     for f in focal])
-    cat = np.stack([db.vectors[tri.I[ok]], db.vectors[tri.J[ok]], db.vectors[tri.K[ok]]],
-                   axis=1)
+    rays = np.stack(
+        [np.asarray(pixel_to_vector(CameraGeometry(width, height, f), xy[obs])) for f in focal]
+    )
+    cat = np.stack([db.vectors[tri.I[ok]], db.vectors[tri.J[ok]], db.vectors[tri.K[ok]]], axis=1)
     att = estimate_attitude(rays, cat)
     size = _bucket(len(ok))
     att_p = np.tile(np.eye(3), (size, 1, 1))
-    att_p[:len(ok)] = att
+    att_p[: len(ok)] = att
     f_p = np.full(size, f_mid)
-    f_p[:len(ok)] = focal
-    vec, rows = near_catalogue(db.verify_vectors, att_p[:, 2], _cone(width, height, f_mid),
-                               NEAR_FACTOR * cfg.n_catalogue)
+    f_p[: len(ok)] = focal
+    vec, rows = near_catalogue(
+        db.verify_vectors, att_p[:, 2], _cone(width, height, f_mid), NEAR_FACTOR * cfg.n_catalogue
+    )
     xy_pad, mask = _padded(xy, n)
-    res = verify_triangles(xy_pad, mask, jnp.asarray(obs), jnp.asarray(att_p),
-                           jnp.asarray(f_p), jnp.asarray(vec), jnp.asarray(rows),
-                           jnp.float64(cfg.match_radius_px), jnp.float64(trials),
-                           width=width, height=height, n_catalogue=cfg.n_catalogue)
-    prob = np.asarray(res.probability)[:len(ok)]
+    res = verify_triangles(
+        xy_pad,
+        mask,
+        jnp.asarray(obs),
+        jnp.asarray(att_p),
+        jnp.asarray(f_p),
+        jnp.asarray(vec),
+        jnp.asarray(rows),
+        jnp.float64(cfg.match_radius_px),
+        jnp.float64(trials),
+        width=width,
+        height=height,
+        n_catalogue=cfg.n_catalogue,
+    )
+    prob = np.asarray(res.probability)[: len(ok)]
     best = int(np.argmin(prob))
     if prob[best] < cfg.candidate_probability:
-        return _Best(float(prob[best]), float(focal[best]), att[best],
-                     np.asarray(res.match[best])), trials
+        return _Best(
+            float(prob[best]), float(focal[best]), att[best], np.asarray(res.match[best])
+        ), trials
     return None, trials
 
 
-def _refine(db: SolverDatabase, xy: np.ndarray, saturated: np.ndarray, width: int, height: int,
-            best: _Best, cfg: SolverConfig, trials: int):
+def _refine(
+    db: SolverDatabase,
+    xy: np.ndarray,
+    saturated: np.ndarray,
+    width: int,
+    height: int,
+    best: _Best,
+    cfg: SolverConfig,
+    trials: int,
+):
     """Step 4: refine, re-match, refine; returns (refined, final match, matches) or None."""
     n = min(len(xy), cfg.n_verify_stars)
     xy_pad, mask = _padded(xy, n)
@@ -166,15 +194,35 @@ def _refine(db: SolverDatabase, xy: np.ndarray, saturated: np.ndarray, width: in
             return None
         weights = np.where(saturated[use], 0.25, 1.0)
         pxy, pv, pw = pad(N_REFINE, xy[use], db.verify_vectors[match[use]], weights)
-        out = refine(jnp.asarray(att), jnp.float64(focal), jnp.asarray(pxy), jnp.asarray(pv),
-                     jnp.asarray(pw), width=width, height=height, fit_k2=cfg.fit_k2)
+        out = refine(
+            jnp.asarray(att),
+            jnp.float64(focal),
+            jnp.asarray(pxy),
+            jnp.asarray(pv),
+            jnp.asarray(pw),
+            width=width,
+            height=height,
+            fit_k2=cfg.fit_k2,
+        )
         att, focal = np.asarray(out.attitude), float(out.focal_px)
-        vec, rows = near_catalogue(db.verify_vectors, att[2:3], _cone(width, height, focal),
-                                   NEAR_FACTOR * cfg.n_catalogue)
-        fm = verify_attitude(xy_pad, mask, out.attitude, out.focal_px, out.k1, out.k2,
-                             jnp.asarray(vec[0]), jnp.asarray(rows[0]),
-                             jnp.float64(cfg.final_radius_px), jnp.float64(trials), width=width,
-                             height=height, n_catalogue=cfg.n_catalogue)
+        vec, rows = near_catalogue(
+            db.verify_vectors, att[2:3], _cone(width, height, focal), NEAR_FACTOR * cfg.n_catalogue
+        )
+        fm = verify_attitude(
+            xy_pad,
+            mask,
+            out.attitude,
+            out.focal_px,
+            out.k1,
+            out.k2,
+            jnp.asarray(vec[0]),
+            jnp.asarray(rows[0]),
+            jnp.float64(cfg.final_radius_px),
+            jnp.float64(trials),
+            width=width,
+            height=height,
+            n_catalogue=cfg.n_catalogue,
+        )
         match = np.asarray(fm.match)[:n]
     return out, fm, match
 
@@ -213,23 +261,31 @@ def focal_band(fov_lo_deg: float, fov_hi_deg: float, width: int) -> tuple[float,
     return f(fov_hi_deg), f(fov_lo_deg)
 
 
-def solve_stars(stars: ExtractedStars, width: int, height: int,
-                databases: list[SolverDatabase], config: SolverConfig = SolverConfig()
-                ) -> Solution:
+def solve_stars(
+    stars: ExtractedStars,
+    width: int,
+    height: int,
+    databases: list[SolverDatabase],
+    config: SolverConfig = SolverConfig(),
+) -> Solution:
     """Steps 2–5 (module docstring) on extracted stars, over the FOV bands of ``databases``
     (each searched for focal lengths of its own ``fov_lo_deg … fov_hi_deg``)."""
     t_start = time.perf_counter()
     bands = [focal_band(db.fov_lo_deg, db.fov_hi_deg, width) for db in databases]
-    db, out, fm, match, trials, timings = _attempt(databases, stars, width, height, bands,
-                                                   config)
+    db, out, fm, match, trials, timings = _attempt(databases, stars, width, height, bands, config)
     if db is None:
         status, reason = NOT_SOLVED, "no hypothesis passed verification"
         if config.mirror_test and len(stars) >= 3:
             flipped = replace(stars, x=(width - 1) - stars.x)
             mdb, *_ = _attempt(databases, flipped, width, height, bands, config)
             if mdb is not None:
-                status, reason = MIRROR_IMAGE, ("the stars match the sky only mirrored "
-                                                "left-right (flipped readout or a mirror)")
+                status, reason = (
+                    MIRROR_IMAGE,
+                    (
+                        "the stars match the sky only mirrored "
+                        "left-right (flipped readout or a mirror)"
+                    ),
+                )
         return Solution(status, width, height, len(stars), reason=reason, timings=timings)
     n = min(len(stars), config.n_verify_stars)
     use = np.flatnonzero(match >= 0)
@@ -243,19 +299,38 @@ def solve_stars(stars: ExtractedStars, width: int, height: int,
     res = np.degrees(t[:, :2] - pred[:, :2]) * 3600
     rmse_xy = np.sqrt(np.mean(res**2, axis=0))
     return Solution(
-        SOLVED, width, height, len(stars), ra_deg=ra, dec_deg=dec, roll_deg=roll,
-        attitude=att, fov_deg=math.degrees(2 * math.atan(width / 2 / f)), focal_px=f,
-        k1=float(out.k1), k2=float(out.k2), n_matches=len(use),
+        SOLVED,
+        width,
+        height,
+        len(stars),
+        ra_deg=ra,
+        dec_deg=dec,
+        roll_deg=roll,
+        attitude=att,
+        fov_deg=math.degrees(2 * math.atan(width / 2 / f)),
+        focal_px=f,
+        k1=float(out.k1),
+        k2=float(out.k2),
+        n_matches=len(use),
         false_match_probability=float(fm.probability),
         rmse_arcsec=float(np.sqrt(np.sum(rmse_xy**2))),
         rmse_xy_arcsec=(float(rmse_xy[0]), float(rmse_xy[1])),
-        matched_ids=db.verify_ids[match[use]], matched_index=use, matched_xy=stars.xy[:n][use],
-        matched_residuals_arcsec=res, time_s=time.perf_counter() - t_start, timings=timings)
+        matched_ids=db.verify_ids[match[use]],
+        matched_index=use,
+        matched_xy=stars.xy[:n][use],
+        matched_residuals_arcsec=res,
+        time_s=time.perf_counter() - t_start,
+        timings=timings,
+    )
 
 
-def solve_image(image: np.ndarray, databases: list[SolverDatabase],
-                config: SolverConfig = SolverConfig(), saturation: float = np.inf,
-                extractor: str = "mesh") -> Solution:
+def solve_image(
+    image: np.ndarray,
+    databases: list[SolverDatabase],
+    config: SolverConfig = SolverConfig(),
+    saturation: float = np.inf,
+    extractor: str = "mesh",
+) -> Solution:
     """Extraction then ``solve_stars``; ``time_s`` and ``timings`` include the extraction.
 
     ``extractor``: "mesh" (``extract_real_stars``, for real frames) or "thesis" (§3.6.3,
@@ -269,8 +344,7 @@ def solve_image(image: np.ndarray, databases: list[SolverDatabase],
     h, w = np.shape(image)
     sol = solve_stars(stars, w, h, databases, config)
     timings = {"extraction": t_extract, **sol.timings}
-    return replace(sol, timings=timings,
-                   time_s=time.perf_counter() - t0 if sol.solved else None)
+    return replace(sol, timings=timings, time_s=time.perf_counter() - t0 if sol.solved else None)
 
 
 __all__ = ["SolverConfig", "focal_band", "solve_image", "solve_stars"]

@@ -57,8 +57,9 @@ def ray_angle(pa: np.ndarray, pb: np.ndarray, f: np.ndarray) -> np.ndarray:
     length ``f`` [px] (module docstring)."""
     f2 = f * f
     num = pa[..., 0] * pb[..., 0] + pa[..., 1] * pb[..., 1] + f2
-    den = np.sqrt((pa[..., 0] ** 2 + pa[..., 1] ** 2 + f2) * (pb[..., 0] ** 2 + pb[..., 1] ** 2
-                                                                + f2))
+    den = np.sqrt(
+        (pa[..., 0] ** 2 + pa[..., 1] ** 2 + f2) * (pb[..., 0] ** 2 + pb[..., 1] ** 2 + f2)
+    )
     return np.arccos(np.clip(num / den, -1.0, 1.0))
 
 
@@ -78,8 +79,10 @@ def _focal(pa, pb, theta, f):
 def _band(db: SolverDatabase, star: np.ndarray, theta: np.ndarray, half_width: np.ndarray):
     """[first, stop) of each ``star``'s neighbours with |θ_nbr − θ| < half_width."""
     key = star * KEY_STRIDE + theta
-    return (np.searchsorted(db.nbr_key, key - half_width),
-            np.searchsorted(db.nbr_key, key + half_width))
+    return (
+        np.searchsorted(db.nbr_key, key - half_width),
+        np.searchsorted(db.nbr_key, key + half_width),
+    )
 
 
 def _expand(first: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -94,8 +97,14 @@ def _arc(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(np.einsum("ij,ij->i", u, v), -1.0, 1.0))
 
 
-def triangle_candidates(db: SolverDatabase, p: np.ndarray, kernel: tuple[int, int, int],
-                        f_lo: float, f_hi: float, tolerance_rad: float) -> Triangles:
+def triangle_candidates(
+    db: SolverDatabase,
+    p: np.ndarray,
+    kernel: tuple[int, int, int],
+    f_lo: float,
+    f_hi: float,
+    tolerance_rad: float,
+) -> Triangles:
     """Candidate catalogue triads for the kernel ``kernel`` of centred positions ``p`` (n, 2).
 
     The window is taken on the *shortest* side (a, b) (fewest catalogue pairs: their number
@@ -131,8 +140,9 @@ def triangle_candidates(db: SolverDatabase, p: np.ndarray, kernel: tuple[int, in
     big_k = db.nbr_star[entry].astype(np.int64)
     vi, vj, vk = db.vectors[big_i[cand]], db.vectors[big_j[cand]], db.vectors[big_k]
     t_jk = _arc(vj, vk)
-    ok = (big_k != big_j[cand]) & (np.abs(t_jk - t_bc[cand])
-                                   < tolerance_rad * (1 + t_bc[cand] / theta[cand]))
+    ok = (big_k != big_j[cand]) & (
+        np.abs(t_jk - t_bc[cand]) < tolerance_rad * (1 + t_bc[cand] / theta[cand])
+    )
     ok &= np.sign(np.einsum("ij,ij->i", vi, np.cross(vj, vk))) == sign
     cand, big_k = cand[ok], big_k[ok]
     if len(cand) == 0:
@@ -140,16 +150,17 @@ def triangle_candidates(db: SolverDatabase, p: np.ndarray, kernel: tuple[int, in
     # re-solve f on the triad's longest side
     vi, vj, vk = db.vectors[big_i[cand]], db.vectors[big_j[cand]], db.vectors[big_k]
     sides = np.stack([theta[cand], _arc(vi, vk), _arc(vj, vk)], axis=1)
-    obs = [(pa, pb), (pa, pc), (pb, pc)][int(np.argmax(d_obs := [np.hypot(*(pa - pb)),
-                                                                np.hypot(*(pa - pc)),
-                                                                np.hypot(*(pb - pc))]))]
+    obs = [(pa, pb), (pa, pc), (pb, pc)][
+        int(np.argmax(d_obs := [np.hypot(*(pa - pb)), np.hypot(*(pa - pc)), np.hypot(*(pb - pc))]))
+    ]
     longest = sides[:, int(np.argmax(d_obs))]
     f_tri = _focal(obs[0], obs[1], longest, f[cand])
     return Triangles((a, b, c), big_i[cand], big_j[cand], big_k, f_tri)
 
 
-def confirm(db: SolverDatabase, p: np.ndarray, tri: Triangles, others: np.ndarray,
-            tolerance_rad: float) -> np.ndarray:
+def confirm(
+    db: SolverDatabase, p: np.ndarray, tri: Triangles, others: np.ndarray, tolerance_rad: float
+) -> np.ndarray:
     """Pyramid's confirmation (§5.2.5 step 4) of each triad: True where at least one of the
     extracted stars ``others`` has a catalogue star D with θ_ID, θ_JD, θ_KD all within
     2δθ of the observed separations at the triad's focal length."""
@@ -169,9 +180,12 @@ def confirm(db: SolverDatabase, p: np.ndarray, tri: Triangles, others: np.ndarra
     if len(q) == 0:
         return np.zeros(len(tri), bool)
     big_d = db.nbr_star[entry]
-    ok = ((np.abs(_arc(db.vectors[tri.J[t_idx[q]]], db.vectors[big_d]) - t_bd[q]) < tol)
-          & (np.abs(_arc(db.vectors[tri.K[t_idx[q]]], db.vectors[big_d]) - t_cd[q]) < tol)
-          & (big_d != tri.J[t_idx[q]]) & (big_d != tri.K[t_idx[q]]))
+    ok = (
+        (np.abs(_arc(db.vectors[tri.J[t_idx[q]]], db.vectors[big_d]) - t_bd[q]) < tol)
+        & (np.abs(_arc(db.vectors[tri.K[t_idx[q]]], db.vectors[big_d]) - t_cd[q]) < tol)
+        & (big_d != tri.J[t_idx[q]])
+        & (big_d != tri.K[t_idx[q]])
+    )
     out = np.zeros(len(tri), bool)
     out[t_idx[q[ok]]] = True
     return out

@@ -55,25 +55,37 @@ def image_solid_angle(g: CameraGeometry) -> Float[Array, ""]:
     return 4 * jnp.arcsin(jnp.sin(a / 2) * jnp.sin(b / 2))
 
 
-def near_catalogue(verify_vectors: np.ndarray, boresights: np.ndarray, cone_rad: float,
-                   size: int) -> tuple[np.ndarray, np.ndarray]:
+def near_catalogue(
+    verify_vectors: np.ndarray, boresights: np.ndarray, cone_rad: float, size: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Host-side preselection: for each boresight ``(T, 3)`` the ``size`` brightest catalogue
     rows within ``cone_rad`` (catalogue brightest first), padded with −1 and +z vectors:
     (vectors ``(T, size, 3)``, rows ``(T, size)``)."""
-    cos = np.asarray(verify_vectors) @ np.asarray(boresights).T          # (M, T)
+    cos = np.asarray(verify_vectors) @ np.asarray(boresights).T  # (M, T)
     rows = np.full((len(boresights), size), -1, np.int64)
     for t in range(len(boresights)):
         near = np.flatnonzero(cos[:, t] >= math.cos(cone_rad))[:size]
-        rows[t, :len(near)] = near
-    vectors = np.where((rows >= 0)[..., None], np.asarray(verify_vectors)[np.maximum(rows, 0)],
-                       np.array([0.0, 0.0, 1.0]))
+        rows[t, : len(near)] = near
+    vectors = np.where(
+        (rows >= 0)[..., None],
+        np.asarray(verify_vectors)[np.maximum(rows, 0)],
+        np.array([0.0, 0.0, 1.0]),
+    )
     return vectors, rows
 
 
-def match_field(g: CameraGeometry, attitude: Array, xy: Float[Array, "n 2"],
-                mask: Bool[Array, " n"], fixed: Bool[Array, " n"],
-                near_vectors: Float[Array, "C 3"], near_rows: Int[Array, " C"],
-                radius_rad: Array, n_trials: Array, n_catalogue: int) -> FieldMatch:
+def match_field(
+    g: CameraGeometry,
+    attitude: Array,
+    xy: Float[Array, "n 2"],
+    mask: Bool[Array, " n"],
+    fixed: Bool[Array, " n"],
+    near_vectors: Float[Array, "C 3"],
+    near_rows: Int[Array, " C"],
+    radius_rad: Array,
+    n_trials: Array,
+    n_catalogue: int,
+) -> FieldMatch:
     """Match the extracted stars ``xy`` (``mask``: real entries; ``fixed``: those that fixed
     the hypothesis, not tested) against the catalogue stars ``near_vectors`` (rows
     ``near_rows``, −1 padding; ``near_catalogue``) seen at ``attitude`` (module docstring)."""
@@ -81,8 +93,8 @@ def match_field(g: CameraGeometry, attitude: Array, xy: Float[Array, "n 2"],
     (slot,) = jnp.nonzero(inside & (near_rows >= 0), size=n_catalogue, fill_value=-1)
     valid = slot >= 0
     rows = jnp.where(valid, near_rows[jnp.maximum(slot, 0)], -1)
-    predicted = near_vectors[jnp.maximum(slot, 0)] @ attitude.T    # tracker frame (K, 3)
-    observed = pixel_to_vector(g, xy)                                # (n, 3)
+    predicted = near_vectors[jnp.maximum(slot, 0)] @ attitude.T  # tracker frame (K, 3)
+    observed = pixel_to_vector(g, xy)  # (n, 3)
     cos = jnp.where(valid[None, :], observed @ predicted.T, -2.0)
     nearest = jnp.argmax(cos, axis=1)
     hit = mask & (jnp.max(cos, axis=1) >= jnp.cos(radius_rad))
@@ -98,11 +110,21 @@ def match_field(g: CameraGeometry, attitude: Array, xy: Float[Array, "n 2"],
 
 
 @functools.partial(jax.jit, static_argnames=("width", "height", "n_catalogue"))
-def verify_triangles(xy: Float[Array, "n 2"], mask: Bool[Array, " n"], obs: Int[Array, "3"],
-                     attitudes: Float[Array, "T 3 3"], focal_px: Float[Array, " T"],
-                     near_vectors: Float[Array, "T C 3"], near_rows: Int[Array, "T C"],
-                     radius_px: Array, n_trials: Array, *, width: int, height: int,
-                     n_catalogue: int) -> FieldMatch:
+def verify_triangles(
+    xy: Float[Array, "n 2"],
+    mask: Bool[Array, " n"],
+    obs: Int[Array, "3"],
+    attitudes: Float[Array, "T 3 3"],
+    focal_px: Float[Array, " T"],
+    near_vectors: Float[Array, "T C 3"],
+    near_rows: Int[Array, "T C"],
+    radius_px: Array,
+    n_trials: Array,
+    *,
+    width: int,
+    height: int,
+    n_catalogue: int,
+) -> FieldMatch:
     """``match_field`` for T hypotheses at once (attitude, focal length and preselected
     catalogue each); the kernel's stars ``obs`` are not tested; radius ``radius_px`` pixels
     at each hypothesis' focal length."""
@@ -110,22 +132,51 @@ def verify_triangles(xy: Float[Array, "n 2"], mask: Bool[Array, " n"], obs: Int[
 
     def one(att, f, vectors, rows):
         g = CameraGeometry(width, height, f)
-        return match_field(g, att, xy, mask, fixed, vectors, rows, radius_px / f, n_trials,
-                           n_catalogue)
+        return match_field(
+            g, att, xy, mask, fixed, vectors, rows, radius_px / f, n_trials, n_catalogue
+        )
 
     return jax.vmap(one)(attitudes, focal_px, near_vectors, near_rows)
 
 
 @functools.partial(jax.jit, static_argnames=("width", "height", "n_catalogue"))
-def verify_attitude(xy: Float[Array, "n 2"], mask: Bool[Array, " n"], attitude: Array,
-                    focal_px: Array, k1: Array, k2: Array, near_vectors: Float[Array, "C 3"],
-                    near_rows: Int[Array, " C"], radius_px: Array, n_trials: Array, *,
-                    width: int, height: int, n_catalogue: int) -> FieldMatch:
+def verify_attitude(
+    xy: Float[Array, "n 2"],
+    mask: Bool[Array, " n"],
+    attitude: Array,
+    focal_px: Array,
+    k1: Array,
+    k2: Array,
+    near_vectors: Float[Array, "C 3"],
+    near_rows: Int[Array, " C"],
+    radius_px: Array,
+    n_trials: Array,
+    *,
+    width: int,
+    height: int,
+    n_catalogue: int,
+) -> FieldMatch:
     """``match_field`` of one refined solution (every extracted star tested)."""
     g = CameraGeometry(width, height, focal_px, k1=k1, k2=k2)
-    return match_field(g, attitude, xy, mask, jnp.zeros(xy.shape[0], bool), near_vectors,
-                       near_rows, radius_px / focal_px, n_trials, n_catalogue)
+    return match_field(
+        g,
+        attitude,
+        xy,
+        mask,
+        jnp.zeros(xy.shape[0], bool),
+        near_vectors,
+        near_rows,
+        radius_px / focal_px,
+        n_trials,
+        n_catalogue,
+    )
 
 
-__all__ = ["FieldMatch", "image_solid_angle", "match_field", "near_catalogue",
-           "verify_attitude", "verify_triangles"]
+__all__ = [
+    "FieldMatch",
+    "image_solid_angle",
+    "match_field",
+    "near_catalogue",
+    "verify_attitude",
+    "verify_triangles",
+]

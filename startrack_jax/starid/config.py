@@ -3,6 +3,7 @@ whose module docstring states the rules) and the batched one (``pyramid.py``).""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from enum import IntEnum
@@ -11,6 +12,11 @@ ARCSEC = math.pi / (180 * 3600)
 # |triple product| below which a triad counts as collinear (no handedness). A real triad at
 # ≥ 1° separations with 1″ of centroid noise has |b_i·(b_j × b_k)| ≳ 1e-9; rounding gives 1e-16.
 COLLINEAR = 1e-12
+# δθ = K_PAIR · σ_pair, σ_pair = √2 σ (two independent centroids of per-axis noise σ): the
+# §5.4.2 sweep on our observation model (experiments/sec_5_4_2_tolerance_sweep.toml, 2e5 scenes
+# per value, v01) has its best success rate at δθ = 190″ for σ ≈ 70″ (k = 1.92), and the
+# thesis' 170″ (k = 1.72) within 3σ of it; 1.9 rounds the best.
+K_PAIR = 1.9
 
 
 class Status(IntEnum):
@@ -88,5 +94,12 @@ class PyramidConfig:
             colour_tolerances=(0.9, 0.9),
         )
 
+    def for_noise(self, sigma_arcsec: float, k: float = K_PAIR) -> PyramidConfig:
+        """This config with δθ = k √2 σ [″] for scenes whose per-axis centroid noise σ [″] is
+        known (``K_PAIR``); the thesis' configs keep their 170″."""
+        if not (sigma_arcsec > 0 and k > 0):
+            raise ValueError(f"sigma_arcsec and k must be positive, got {sigma_arcsec}, {k}")
+        return dataclasses.replace(self, tolerance_arcsec=k * math.sqrt(2) * sigma_arcsec)
 
-__all__ = ["ARCSEC", "COLLINEAR", "PyramidConfig", "Status"]
+
+__all__ = ["ARCSEC", "COLLINEAR", "K_PAIR", "PyramidConfig", "Status"]

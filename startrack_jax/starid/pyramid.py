@@ -285,12 +285,15 @@ def identify(
     out = _identify_parts(*common, v, m, c, mask)
     if not config.mirror_test:
         return out
-    # mirror test (reference module docstring): the same scenes with x negated
-    flipped = _identify_parts(*common, v * jnp.array([-1.0, 1.0, 1.0]), m, c, mask)
+    # mirror test (reference module docstring): the failed scenes again with x negated; the
+    # others go in empty (their mask cleared), so they cost nothing and keep their shapes
     failed = (
         (out.status != Status.IDENTIFIED)
         & (out.status != Status.TOO_FEW_STARS)
         & (out.status != Status.OVERFLOW)
+    )
+    flipped = _identify_parts(
+        *common, v * jnp.array([-1.0, 1.0, 1.0]), m, c, mask & failed[:, None]
     )
     mirror = failed & (flipped.status == Status.IDENTIFIED)
     return Identification(

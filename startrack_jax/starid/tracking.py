@@ -22,12 +22,15 @@ space, ``pyramid.py``) throws that away. ``track`` uses it:
    w₁ of some catalogue star by chance with p = 1 − exp(−ρ π w₁²), ρ the catalogue density
    [sr⁻¹] around the prior's boresight (the cell table's cone count); the false-match
    probability is P(X ≥ k), X ~ Binomial(n, p), for the k stars associated in the last pass of
-   the n valid ones (one hypothesis: T = 1). Using w₁, the widest window, makes P an upper
-   bound for the later passes' chance matches.
-5. **Accept**: k ≥ ``min_matches`` and P ≤ ``max_false_match`` → ``Status.IDENTIFIED`` with the
-   last pass's ids and attitude. Otherwise ``REJECTED`` (k ≥ ``min_matches`` but P too large),
-   ``NO_MATCH`` (fewer associations) or ``TOO_FEW_STARS`` (n < ``min_matches``); ids −1 and a
-   NaN attitude.
+   the n valid ones used (one hypothesis: T = 1). p is taken at w₁, the widest window, the
+   conservative choice; ``tests/startrack_jax/test_tracking.py`` checks on 1e5 hostile scenes
+   (random points, real skies under wrong priors) that P is not optimistic.
+5. **Accept**: k ≥ ``min_matches``, P ≤ ``max_false_match`` and the answer within w₁ of the
+   prior (rotation angle, Eq. 4.7: a fit the prior's own bound says is impossible — e.g. a
+   roll about two close stars that the noise leaves unconstrained — is no answer) →
+   ``Status.IDENTIFIED`` with the last pass's ids and attitude. Otherwise ``REJECTED``
+   (k ≥ ``min_matches`` but P too large or the jump too far), ``NO_MATCH`` (fewer
+   associations) or ``TOO_FEW_STARS`` (n < ``min_matches``); ids −1 and a NaN attitude.
 
 Valid entries follow ``reference.py``: mask True and a finite vector (and, with the magnitude
 filter, a finite magnitude); anything else is treated as masked and never read. A non-finite
@@ -49,7 +52,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 from scipy.spatial import cKDTree
 
 from ..sky_cells import cell_of, cube_cells
@@ -71,7 +74,8 @@ class TrackingDatabase(eqx.Module):
             ``max_window`` of its centre, padded with N.
         cell_density: ``(6 grid²,)`` catalogue stars per steradian within ``density_radius``
             of the cell's centre.
-        max_window: [rad] the widest association window the table serves.
+        max_window: [rad] the widest association window the table serves; static (host-side
+            checks only).
         grid: cube-map cells per face edge; static.
     """
 
@@ -79,7 +83,7 @@ class TrackingDatabase(eqx.Module):
     magnitudes: Float[Array, " N1"]
     cell_stars: Int[Array, "C K"]
     cell_density: Float[Array, " C"]
-    max_window: Float[Array, ""]
+    max_window: float = eqx.field(static=True)
     grid: int = eqx.field(static=True)
 
 
@@ -132,9 +136,14 @@ def prepare_tracking(
         magnitudes=jnp.asarray(np.append(np.asarray(database.magnitudes, np.float64), np.nan)),
         cell_stars=jnp.asarray(cells),
         cell_density=jnp.asarray(np.maximum(density, 1.0 / (4 * math.pi))),
-        max_window=jnp.asarray(window),
+        max_window=window,
         grid=grid,
     )
+
+
+def _scalar(x):
+    """A float64 numpy scalar array (a traced leaf under jit; cheap to read on the host)."""
+    return x if isinstance(x, jax.core.Tracer) else np.asarray(x, np.float64)
 
 
 class TrackingConfig(eqx.Module):
@@ -151,9 +160,9 @@ class TrackingConfig(eqx.Module):
         magnitude_tolerance: open-interval magnitude filter [mag] (§5.3.6); None: off (static).
     """
 
-    centroid_sigma_arcsec: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=60.0)
-    k_sigma: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=5.0)
-    max_false_match: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=1e-6)
+    centroid_sigma_arcsec: Float[ArrayLike, ""] = eqx.field(converter=_scalar, default=60.0)
+    k_sigma: Float[ArrayLike, ""] = eqx.field(converter=_scalar, default=5.0)
+    max_false_match: Float[ArrayLike, ""] = eqx.field(converter=_scalar, default=1e-6)
     min_matches: int = eqx.field(static=True, default=3)
     max_stars: int = eqx.field(static=True, default=16)
     magnitude_tolerance: float | None = eqx.field(static=True, default=None)
@@ -282,7 +291,9 @@ def _track_scene(tdb: TrackingDatabase, config: TrackingConfig, v, m, mask, prio
     prob = false_match_probability(k, n, tdb.cell_density[boresight_cell], wide, n_max=use.shape[0])
     prob = jnp.where(k > 0, prob, 1.0)
     enough = k >= config.min_matches
-    accepted = usable & enough & (prob <= config.max_false_match)
+    cos_jump = (jnp.trace(att @ a0.T) - 1) / 2  # Eq. 4.7: cos of the rotation prior → answer
+    within = cos_jump >= jnp.cos(wide)
+    accepted = usable & enough & (prob <= config.max_false_match) & within
     status = jnp.where(
         accepted,
         Status.IDENTIFIED,
@@ -310,6 +321,11 @@ def _track_batch(tdb: TrackingDatabase, config: TrackingConfig, v, m, mask, prio
     return Track(ids, status, att, prob, k, jnp.zeros(status.shape, bool))
 
 
+def _typed(x, dtype):
+    """``x`` unchanged if it is a jax array of ``dtype``, else a numpy array of it."""
+    return x if isinstance(x, jax.Array) and x.dtype == dtype else np.asarray(x, dtype)
+
+
 def _checked_priors(prior_attitudes, prior_error_deg, b: int, max_window: float, tight: float):
     prior = np.asarray(prior_attitudes, np.float64)
     if prior.shape == (3, 3):
@@ -331,7 +347,7 @@ def _checked_priors(prior_attitudes, prior_error_deg, b: int, max_window: float,
             f"prior error + k σ = {math.degrees(widest):.3g}° exceeds the table's max_window "
             f"{math.degrees(max_window):.3g}° (prepare_tracking(max_window_deg=...))"
         )
-    return jnp.asarray(prior), jnp.asarray(np.radians(err))
+    return np.ascontiguousarray(prior), np.radians(err)
 
 
 def track(
@@ -361,15 +377,19 @@ def track(
         ValueError: shapes that disagree, priors that are not rotations, a negative prior
             error, or a window wider than the table's ``max_window``.
     """
-    v = jnp.asarray(scenes.vectors, jnp.float64)
-    mask = jnp.asarray(scenes.mask, bool)
-    m = jnp.asarray(scenes.magnitudes, jnp.float64)
+    # numpy or float64 jax arrays go to the compiled kernel as they are (``jnp.asarray`` in
+    # Python costs more than a one-scene call's whole computation)
+    v, m, mask = (
+        _typed(scenes.vectors, np.float64),
+        _typed(scenes.magnitudes, np.float64),
+        _typed(scenes.mask, np.bool_),
+    )
     if v.ndim != 3 or v.shape != mask.shape + (3,) or m.shape != mask.shape:
         raise ValueError(f"vectors {v.shape}, magnitudes {m.shape} and mask {mask.shape} disagree")
     b = mask.shape[0]
     tight = float(config.k_sigma * config.centroid_sigma_arcsec) * ARCSEC
     prior, err = _checked_priors(
-        prior_attitudes, prior_error_deg, b, float(tracking_database.max_window), tight
+        prior_attitudes, prior_error_deg, b, tracking_database.max_window, tight
     )
     out = _track_batch(tracking_database, config, v, m, mask, prior, err)
     return out if fallback is None else reacquire(out, scenes, *fallback)
@@ -384,14 +404,19 @@ def reacquire(
     lost = np.flatnonzero(np.asarray(result.status) != Status.IDENTIFIED)
     if lost.size == 0:
         return result
+    # pad to a power of two with empty scenes, so that a stream of calls compiles the
+    # identifier for a few batch sizes only (an empty scene is TOO_FEW_STARS at once)
+    size = 1 << int(lost.size - 1).bit_length()
+    rows = np.concatenate([lost, np.full(size - lost.size, lost[0])])
+    empty = jnp.asarray(np.arange(size) >= lost.size)
     colours = getattr(scenes, "colours", None)
     sub = _SubScenes(
-        jnp.asarray(scenes.vectors, jnp.float64)[lost],
-        jnp.asarray(scenes.magnitudes, jnp.float64)[lost],
-        jnp.asarray(scenes.mask, bool)[lost],
-        None if colours is None else jnp.asarray(colours)[lost],
+        jnp.asarray(scenes.vectors, jnp.float64)[rows],
+        jnp.asarray(scenes.magnitudes, jnp.float64)[rows],
+        jnp.asarray(scenes.mask, bool)[rows] & ~empty[:, None],
+        None if colours is None else jnp.asarray(colours)[rows],
     )
-    lis = identify(database, sub, pyramid)
+    lis = jax.tree.map(lambda x: x[: lost.size], identify(database, sub, pyramid))
     k = jnp.sum(lis.ids >= 0, axis=1).astype(jnp.int32)
     return Track(
         result.ids.at[lost].set(lis.ids),

@@ -6,8 +6,15 @@ import numpy as np
 def simulate_reference(vectors, magnitudes, curves, config, attitudes, rng):
     """Per scene: list of (catalogue index, u, v, m_obs) of detected stars."""
     grid = np.asarray(curves.magx)
-    det, s_c, s_m, bias = (np.asarray(a) for a in (curves.detection, curves.centroid_sigma_px,
-                                                    curves.magnitude_sigma, curves.magnitude_bias))
+    det, s_c, s_m, bias = (
+        np.asarray(a)
+        for a in (
+            curves.detection,
+            curves.centroid_sigma_px,
+            curves.magnitude_sigma,
+            curves.magnitude_bias,
+        )
+    )
     t = config.tan_half_fov
     out = []
     for a in attitudes:
@@ -22,8 +29,11 @@ def simulate_reference(vectors, magnitudes, curves, config, attitudes, rng):
             sc = np.interp(magx, grid, s_c) * config.pixel_pitch
             u = local[i, 0] / z[i] + rng.normal() * sc
             v = local[i, 1] / z[i] + rng.normal() * sc
-            m = magnitudes[i] + np.interp(magx, grid, bias) + \
-                rng.normal() * np.interp(magx, grid, s_m)
+            m = (
+                magnitudes[i]
+                + np.interp(magx, grid, bias)
+                + rng.normal() * np.interp(magx, grid, s_m)
+            )
             scene.append((i, u, v, m))
         out.append(scene)
     return out

@@ -16,11 +16,10 @@ from scipy.spatial import cKDTree
 
 from startrack_jax.catalog import load_hipparcos2
 from startrack_jax.catalog.aberration import SPEED_OF_LIGHT, aberrate
-from startrack_jax.catalog.prepare import (
+from startrack_jax.catalog.prepare import merge_close_stars, prepare_catalog
+from startrack_jax.catalog.readcat import (
     INSTRUMENTAL_BAND,
     instrumental_magnitude,
-    merge_close_stars,
-    prepare_catalog,
     propagate_proper_motion,
     read_catalog,
 )
@@ -31,15 +30,31 @@ ARCSEC = np.pi / (180.0 * 3600.0)
 DEG = np.pi / 180.0
 
 
-def _table(ra_deg, dec_deg, v, b_v=None, v_i=None, pm_ra_mas=None, pm_dec_mas=None,
-           plx_mas=None, epoch=1991.25, multiple=None) -> StarTable:
+def _table(
+    ra_deg,
+    dec_deg,
+    v,
+    b_v=None,
+    v_i=None,
+    pm_ra_mas=None,
+    pm_dec_mas=None,
+    plx_mas=None,
+    epoch=1991.25,
+    multiple=None,
+) -> StarTable:
     n = len(ra_deg)
     col = lambda x, fill: np.full(n, fill) if x is None else np.asarray(x, dtype=float)  # noqa: E731
     return StarTable(
-        catalog="test", ids=np.arange(1, n + 1, dtype=np.int64), ra=col(ra_deg, 0) * DEG,
-        dec=col(dec_deg, 0) * DEG, epoch=epoch, pm_ra=col(pm_ra_mas, 0.0) * MAS,
-        pm_dec=col(pm_dec_mas, 0.0) * MAS, parallax=col(plx_mas, np.nan) * MAS,
-        magnitudes={"V": col(v, 0)}, magnitude_errors={"V": np.full(n, 0.01)},
+        catalog="test",
+        ids=np.arange(1, n + 1, dtype=np.int64),
+        ra=col(ra_deg, 0) * DEG,
+        dec=col(dec_deg, 0) * DEG,
+        epoch=epoch,
+        pm_ra=col(pm_ra_mas, 0.0) * MAS,
+        pm_dec=col(pm_dec_mas, 0.0) * MAS,
+        parallax=col(plx_mas, np.nan) * MAS,
+        magnitudes={"V": col(v, 0)},
+        magnitude_errors={"V": np.full(n, 0.01)},
         colours={("B", "V"): col(b_v, 0.5), ("V", "I"): col(v_i, 0.6)},
         colour_errors={("B", "V"): np.full(n, 0.02)},
         flags={"multiple": np.zeros(n, bool) if multiple is None else np.asarray(multiple)},
@@ -68,18 +83,21 @@ STARS = [
 
 def test_proper_motion_matches_astropy_space_motion():
     ra, dec, pmra, pmdec, plx = (np.array(c, dtype=float) for c in list(zip(*STARS))[1:])
-    table = _table(ra, dec, np.full(len(ra), 5.0), pm_ra_mas=pmra, pm_dec_mas=pmdec,
-                   plx_mas=plx)
+    table = _table(ra, dec, np.full(len(ra), 5.0), pm_ra_mas=pmra, pm_dec_mas=pmdec, plx_mas=plx)
     moved = propagate_proper_motion(table, 2016.25)  # 25 years
     assert moved.epoch == 2016.25
 
     # no parallax: a large distance (1 kpc keeps the speed ≪ c for astropy's relativistic model)
     distance = Distance(np.where(np.isnan(plx), 1000.0, 1000.0 / plx), u.pc)
-    ref = SkyCoord(ra=ra * u.deg, dec=dec * u.deg, pm_ra_cosdec=pmra * u.mas / u.yr,
-                   pm_dec=pmdec * u.mas / u.yr, distance=distance,
-                   radial_velocity=np.zeros(len(ra)) * u.km / u.s,
-                   obstime=Time(1991.25, format="jyear")
-                   ).apply_space_motion(new_obstime=Time(2016.25, format="jyear"))
+    ref = SkyCoord(
+        ra=ra * u.deg,
+        dec=dec * u.deg,
+        pm_ra_cosdec=pmra * u.mas / u.yr,
+        pm_dec=pmdec * u.mas / u.yr,
+        distance=distance,
+        radial_velocity=np.zeros(len(ra)) * u.km / u.s,
+        obstime=Time(1991.25, format="jyear"),
+    ).apply_space_motion(new_obstime=Time(2016.25, format="jyear"))
     ref_u = ref.cartesian.xyz.value.T / ref.distance.value[:, None]
     sep_mas = _angle(moved.unit_vectors(), ref_u) / MAS
     moved_deg = _angle(moved.unit_vectors(), table.unit_vectors()) / DEG
@@ -89,16 +107,16 @@ def test_proper_motion_matches_astropy_space_motion():
     assert np.all(sep_mas <= 0.01)  # in fact µas: both are rigorous straight-line motion
     assert np.all((moved.ra >= 0) & (moved.ra < 2 * np.pi))
     # proper motion at the new epoch as well
-    np.testing.assert_allclose(moved.pm_ra / MAS, ref.pm_ra_cosdec.to_value(u.mas / u.yr),
-                               atol=1e-3)
+    np.testing.assert_allclose(
+        moved.pm_ra / MAS, ref.pm_ra_cosdec.to_value(u.mas / u.yr), atol=1e-3
+    )
     np.testing.assert_allclose(moved.pm_dec / MAS, ref.pm_dec.to_value(u.mas / u.yr), atol=1e-3)
 
 
 def test_proper_motion_round_trip_and_missing_values():
     ra, dec, pmra, pmdec, plx = (np.array(c, dtype=float) for c in list(zip(*STARS))[1:])
     pmra[1] = np.nan  # Kapteyn without proper motion stays where it is
-    table = _table(ra, dec, np.full(len(ra), 5.0), pm_ra_mas=pmra, pm_dec_mas=pmdec,
-                   plx_mas=plx)
+    table = _table(ra, dec, np.full(len(ra), 5.0), pm_ra_mas=pmra, pm_dec_mas=pmdec, plx_mas=plx)
     moved = propagate_proper_motion(table, 2020.0)
     assert moved.ra[1] == table.ra[1] and moved.dec[1] == table.dec[1]
     assert np.isnan(moved.parallax[-1])
@@ -136,8 +154,9 @@ def test_exact_minus_approximate_is_table_b1_last_row():
     assert worst == pytest.approx(beta**2 / 4 / ARCSEC, rel=1e-3)  # (β²/4) sin 2θ at 45°
 
 
-@pytest.mark.parametrize("speed_km_s, table_arcsec", [(38.06, 26.18), (15.7, 10.80),
-                                                      (7.78, 5.35), (4.03, 2.77)])
+@pytest.mark.parametrize(
+    "speed_km_s, table_arcsec", [(38.06, 26.18), (15.7, 10.80), (7.78, 5.35), (4.03, 2.77)]
+)
 def test_aberration_size_matches_table_b1(speed_km_s, table_arcsec):
     """Table B.1: maximum (residual) aberration for a velocity (error) of the given size."""
     r = _meridian()
@@ -179,12 +198,19 @@ def test_exact_aberration_matches_erfa():
 
 
 def test_read_catalog_limit_flags_epoch_and_eq_4_1():
-    table = _table([10.0, 20.0, 30.0, 40.0], [0.0, 10.0, 20.0, 30.0], [4.0, 6.9, 7.1, 5.0],
-                   b_v=[0.1, 1.0, 0.5, -0.2], v_i=[0.2, 1.1, 0.6, -0.1],
-                   pm_ra_mas=[1000.0, 0.0, 0.0, 0.0], multiple=[False, False, False, True])
+    table = _table(
+        [10.0, 20.0, 30.0, 40.0],
+        [0.0, 10.0, 20.0, 30.0],
+        [4.0, 6.9, 7.1, 5.0],
+        b_v=[0.1, 1.0, 0.5, -0.2],
+        v_i=[0.2, 1.1, 0.6, -0.1],
+        pm_ra_mas=[1000.0, 0.0, 0.0, 0.0],
+        multiple=[False, False, False, True],
+    )
     mi = instrumental_magnitude(table, k_bv=0.3, k_vi=-0.2)
-    np.testing.assert_allclose(mi, [4.0 + 0.03 - 0.04, 6.9 + 0.3 - 0.22, 7.1 + 0.15 - 0.12,
-                                    5.0 - 0.06 + 0.02])
+    np.testing.assert_allclose(
+        mi, [4.0 + 0.03 - 0.04, 6.9 + 0.3 - 0.22, 7.1 + 0.15 - 0.12, 5.0 - 0.06 + 0.02]
+    )
     out = read_catalog(table, 7.0)
     assert list(out.ids) == [1, 2, 4]
     np.testing.assert_array_equal(out.magnitude(INSTRUMENTAL_BAND), out.magnitude("V"))
@@ -204,10 +230,17 @@ def _centre(table: StarTable, weights: np.ndarray) -> np.ndarray:
 
 
 def test_two_close_stars_merge_into_photometric_centre():
-    table = _table([50.0, 50.01, 80.0], [20.0, 20.0, -5.0], [5.0, 6.0, 4.5],
-                   b_v=[0.0, 1.5, 0.3], v_i=[0.0, 1.6, 0.4], pm_ra_mas=[10.0, -20.0, 0.0],
-                   pm_dec_mas=[5.0, 5.0, 1.0], plx_mas=[10.0, 4.0, 2.0],
-                   multiple=[False, True, False])
+    table = _table(
+        [50.0, 50.01, 80.0],
+        [20.0, 20.0, -5.0],
+        [5.0, 6.0, 4.5],
+        b_v=[0.0, 1.5, 0.3],
+        v_i=[0.0, 1.6, 0.4],
+        pm_ra_mas=[10.0, -20.0, 0.0],
+        pm_dec_mas=[5.0, 5.0, 1.0],
+        plx_mas=[10.0, 4.0, 2.0],
+        multiple=[False, True, False],
+    )
     merged, stats = merge_close_stars(table)
     assert stats.input_stars == 3 and stats.output_stars == 2 and stats.groups_merged == 1
     assert stats.stars_merged == 2 and stats.iterations == 1 and stats.largest_group == 2
@@ -224,11 +257,11 @@ def test_two_close_stars_merge_into_photometric_centre():
     assert merged.colour("B", "V")[1] == pytest.approx(-2.5 * np.log10(fb.sum()) - v, abs=1e-12)
     assert merged.colour("V", "I")[1] == pytest.approx(v + 2.5 * np.log10(fi.sum()), abs=1e-12)
     assert merged.magnitude_errors["V"][1] == pytest.approx(
-        0.01 * np.sqrt((fv**2).sum()) / fv.sum())
+        0.01 * np.sqrt((fv**2).sum()) / fv.sum()
+    )
     assert _angle(merged.unit_vectors()[1], _centre(pair, fv)) < 1e-12
     assert merged.parallax[1] / MAS == pytest.approx((fv * [10.0, 4.0]).sum() / fv.sum())
-    assert merged.pm_ra[1] / MAS == pytest.approx((fv * [10.0, -20.0]).sum() / fv.sum(),
-                                                  rel=1e-6)
+    assert merged.pm_ra[1] / MAS == pytest.approx((fv * [10.0, -20.0]).sum() / fv.sum(), rel=1e-6)
     # the single star is copied unchanged
     assert merged.ra[0] == table.ra[2] and merged.magnitude("V")[0] == 4.5
 

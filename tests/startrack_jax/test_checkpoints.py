@@ -24,9 +24,19 @@ FP = "f" * 64
 
 def _counts(scenes=10):
     c = dict.fromkeys(mc.COUNT_KEYS, 0)
-    c.update(scenes=scenes, scored=scenes, status_identified=scenes - 2, status_no_match=2,
-             success=scenes - 3, error_gt_1deg=1, error_gt_30deg=1, stars_observed=50,
-             stars_identified=40, stars_correct=39, stars_incorrect=1)
+    c.update(
+        scenes=scenes,
+        scored=scenes,
+        status_identified=scenes - 2,
+        status_no_match=2,
+        success=scenes - 3,
+        error_gt_1deg=1,
+        error_gt_30deg=1,
+        stars_observed=50,
+        stars_identified=40,
+        stars_correct=39,
+        stars_incorrect=1,
+    )
     return c
 
 
@@ -62,24 +72,27 @@ def _set(key, value):
     return lambda p: p["counts"].__setitem__(key, value)
 
 
-@pytest.mark.parametrize("edit, resign, match", [
-    (_set("success", 8), False, "checksum mismatch"),  # a changed digit
-    (_set("success", -1), True, "non-negative integers"),
-    (_set("success", 7.0), True, "non-negative integers"),
-    (_set("success", True), True, "non-negative integers"),
-    (_set("status_no_match", 3), True, "scored != sum of statuses"),
-    (_set("scenes", 11), True, "range"),
-    (lambda p: p["counts"].pop("success"), True, "count names"),
-    (lambda p: p["counts"].__setitem__("extra", 1), True, "count names"),
-    (lambda p: p["histogram"].append(0), True, "histogram is not"),
-    (lambda p: p["histogram"].__setitem__(3, 1), True, "histogram total"),
-    (lambda p: p["histogram"].__setitem__(20, -8), True, "histogram is not"),
-    (lambda p: p.__setitem__("seconds", float("nan")), True, "seconds"),
-    (lambda p: p.__setitem__("seconds", -1.0), True, "seconds"),
-    (lambda p: p.__setitem__("fingerprint", "0" * 64), True, "another run"),
-    (lambda p: p.__setitem__("start", 5), True, "scenes 5-10"),
-    (lambda p: p.pop("sha256"), False, "no sha256"),
-])
+@pytest.mark.parametrize(
+    "edit, resign, match",
+    [
+        (_set("success", 8), False, "checksum mismatch"),  # a changed digit
+        (_set("success", -1), True, "non-negative integers"),
+        (_set("success", 7.0), True, "non-negative integers"),
+        (_set("success", True), True, "non-negative integers"),
+        (_set("status_no_match", 3), True, "scored != sum of statuses"),
+        (_set("scenes", 11), True, "range"),
+        (lambda p: p["counts"].pop("success"), True, "count names"),
+        (lambda p: p["counts"].__setitem__("extra", 1), True, "count names"),
+        (lambda p: p["histogram"].append(0), True, "histogram is not"),
+        (lambda p: p["histogram"].__setitem__(3, 1), True, "histogram total"),
+        (lambda p: p["histogram"].__setitem__(20, -8), True, "histogram is not"),
+        (lambda p: p.__setitem__("seconds", float("nan")), True, "seconds"),
+        (lambda p: p.__setitem__("seconds", -1.0), True, "seconds"),
+        (lambda p: p.__setitem__("fingerprint", "0" * 64), True, "another run"),
+        (lambda p: p.__setitem__("start", 5), True, "scenes 5-10"),
+        (lambda p: p.pop("sha256"), False, "no sha256"),
+    ],
+)
 def test_bad_chunks_are_named(tmp_path, edit, resign, match):
     path = _chunk(tmp_path, edit=edit, resign=resign)
     with pytest.raises(ck.CheckpointError, match=f"{path}: corrupt .*{match}"):
@@ -94,8 +107,9 @@ def test_unreadable_chunks_are_named(tmp_path, text):
         _load(path)
 
 
-@settings(max_examples=60, deadline=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(st.data())
 def test_any_single_byte_change_is_caught(tmp_path, data):
     path = _chunk(tmp_path)
@@ -125,9 +139,15 @@ def test_fingerprint_covers_scoring_and_imported_modules():
     names = set(ck.module_closure(("startrack_jax.montecarlo",)))
     # montecarlo itself (score()), the simulator, the identifier, the catalogue readers and
     # the photometry they import, found from the import statements
-    for m in ("startrack_jax.montecarlo", "startrack_jax.observe", "startrack_jax.starid.pyramid",
-              "startrack_jax.starid.reference", "startrack_jax.catalog.hipparcos2",
-              "startrack_jax", "photometry.synthetic"):
+    for m in (
+        "startrack_jax.montecarlo",
+        "startrack_jax.observe",
+        "startrack_jax.starid.pyramid",
+        "startrack_jax.starid.reference",
+        "startrack_jax.catalog.hipparcos2",
+        "startrack_jax",
+        "photometry.synthetic",
+    ):
         assert m in names, m
     assert "startrack_jax.cli" not in names  # not imported by the Monte Carlo
 
@@ -143,7 +163,10 @@ def test_fingerprint_changes_with_any_source(tmp_path, monkeypatch):
     ck.source_fingerprint.cache_clear()
     before = ck.source_fingerprint(("startrack_jax_fake.a",))
     assert set(ck.module_closure(("startrack_jax_fake.a",))) == {
-        "startrack_jax_fake", "startrack_jax_fake.a", "startrack_jax_fake.b"}
+        "startrack_jax_fake",
+        "startrack_jax_fake.a",
+        "startrack_jax_fake.b",
+    }
     (pkg / "b.py").write_text("X = 2\n")  # an indirectly imported module changes
     ck.source_fingerprint.cache_clear()
     assert ck.source_fingerprint(("startrack_jax_fake.a",)) != before
@@ -155,14 +178,22 @@ def test_fingerprint_changes_with_any_source(tmp_path, monkeypatch):
 
 def test_second_process_cannot_share_the_folder(tmp_path):
     holder = subprocess.Popen(
-        [sys.executable, "-c", textwrap.dedent(f"""
+        [
+            sys.executable,
+            "-c",
+            textwrap.dedent(f"""
             import sys, time
             from pathlib import Path
             from startrack_jax.checkpoints import folder_lock
             with folder_lock(Path({str(tmp_path)!r})):
                 print("locked", flush=True)
                 sys.stdin.readline()
-        """)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        """),
+        ],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "locked"
         with pytest.raises(ck.CheckpointError, match=f"in use by another .*PID {holder.pid}"):
@@ -178,14 +209,21 @@ def test_second_process_cannot_share_the_folder(tmp_path):
 
 def test_lock_released_when_holder_is_killed(tmp_path):
     holder = subprocess.Popen(
-        [sys.executable, "-c", textwrap.dedent(f"""
+        [
+            sys.executable,
+            "-c",
+            textwrap.dedent(f"""
             import time
             from pathlib import Path
             from startrack_jax.checkpoints import folder_lock
             with folder_lock(Path({str(tmp_path)!r})):
                 print("locked", flush=True)
                 time.sleep(60)
-        """)], stdout=subprocess.PIPE, text=True)
+        """),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     assert holder.stdout.readline().strip() == "locked"
     holder.kill()
     holder.wait(timeout=30)

@@ -23,8 +23,9 @@ def _user_error(capsys, argv, match):
 
 
 def test_missing_config(tmp_path, capsys):
-    _user_error(capsys, ["run", str(tmp_path / "nope.toml"), "--out", str(tmp_path)],
-                "cannot read config")
+    _user_error(
+        capsys, ["run", str(tmp_path / "nope.toml"), "--out", str(tmp_path)], "cannot read config"
+    )
 
 
 def test_missing_experiments_folder(tmp_path, capsys):
@@ -71,18 +72,25 @@ def test_a_bug_keeps_its_traceback(tmp_path, monkeypatch):
 _BOUND = ["bound", "--diameter", "0.05", "--exposure", "0.2"]
 
 
-@pytest.mark.parametrize("extra, match", [
-    (["--colour", "B-Q"], "unknown band 'Q'"), (["--colour", "BV"], "--colour must look like"),
-    (["--magnitude", "Z"], "unknown band 'Z'"),
-    (["--dec", "100"], "--dec must be a number in [-90, 90]"), (["--ra", "-5"], "--ra"),
-    (["--fov", "-5"], "--fov must be a number in (0, 180]"), (["--fov", "nan"], "--fov"),
-    (["--roll", "inf"], "--roll"), (["--t-min", "0"], "--t-min"),
-    (["--t-min", "9000", "--t-max", "5000"], "must be below --t-max"),
-    (["--catalog", "hip3"], "unknown catalogue"),
-    (["--catalog", "hip_main"], "give the path"),
-    (["--catalog", "hip_main", "--path", "/no/such/file"], "no such file"),
-    (["--catalog", "2mass", "--path", "/no/such/psc_*.gz"], "no 2MASS files"),
-])
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["--colour", "B-Q"], "unknown band 'Q'"),
+        (["--colour", "BV"], "--colour must look like"),
+        (["--magnitude", "Z"], "unknown band 'Z'"),
+        (["--dec", "100"], "--dec must be a number in [-90, 90]"),
+        (["--ra", "-5"], "--ra"),
+        (["--fov", "-5"], "--fov must be a number in (0, 180]"),
+        (["--fov", "nan"], "--fov"),
+        (["--roll", "inf"], "--roll"),
+        (["--t-min", "0"], "--t-min"),
+        (["--t-min", "9000", "--t-max", "5000"], "must be below --t-max"),
+        (["--catalog", "hip3"], "unknown catalogue"),
+        (["--catalog", "hip_main"], "give the path"),
+        (["--catalog", "hip_main", "--path", "/no/such/file"], "no such file"),
+        (["--catalog", "2mass", "--path", "/no/such/psc_*.gz"], "no 2MASS files"),
+    ],
+)
 def test_bound_argument_errors(capsys, extra, match):
     _user_error(capsys, _BOUND + extra, match)
 
@@ -94,25 +102,32 @@ def test_bound_design_must_be_positive_finite(capsys, value):
 
 
 def test_bound_catalogue_value_error_is_one_line(tmp_path, capsys):
-    path = _write(tmp_path / "hip_main.dat",
-                  [VEGA_HIP, _hip(7, H8="279.2", H9="1000.0", H5="3.0")])
-    _user_error(capsys, _BOUND + ["--catalog", "hip_main", "--path", str(path)],
-                f"{path}:2: field dec")
+    path = _write(tmp_path / "hip_main.dat", [VEGA_HIP, _hip(7, H8="279.2", H9="1000.0", H5="3.0")])
+    _user_error(
+        capsys, _BOUND + ["--catalog", "hip_main", "--path", str(path)], f"{path}:2: field dec"
+    )
 
 
 def test_bound_without_usable_stars_is_an_error(tmp_path, capsys):
     path = _write(tmp_path / "hip_main.dat", [_hip(7, H8="279.2", H9="38.7")])  # no V, B-V
-    _user_error(capsys, _BOUND + ["--catalog", "hip_main", "--path", str(path)],
-                "none of its 1 stars")
+    _user_error(
+        capsys, _BOUND + ["--catalog", "hip_main", "--path", str(path)], "none of its 1 stars"
+    )
 
 
 def test_bound_with_too_few_stars_in_fov_is_an_error(tmp_path, capsys):
     path = _write(tmp_path / "hip_main.dat", [VEGA_HIP])
-    _user_error(capsys, _BOUND + ["--catalog", "hip_main", "--path", str(path), "--fov", "10"],
-                "too few stars")
+    _user_error(
+        capsys,
+        _BOUND + ["--catalog", "hip_main", "--path", str(path), "--fov", "10"],
+        "too few stars",
+    )
 
 
 def test_bound_missing_colour_in_catalogue(tmp_path, capsys):
     path = _write(tmp_path / "hip_main.dat", [VEGA_HIP])
-    _user_error(capsys, _BOUND + ["--catalog", "hip_main", "--path", str(path), "--colour",
-                                  "J-H"], "has no J-H colour")
+    _user_error(
+        capsys,
+        _BOUND + ["--catalog", "hip_main", "--path", str(path), "--colour", "J-H"],
+        "has no J-H colour",
+    )

@@ -75,8 +75,7 @@ def test_thesis_id_map_points_at_the_same_stars(setup):
     assert np.all(observed.magnitude("V")[~ok] > 5.0)
     perm = np.random.default_rng(0).permutation(db.n_stars)  # new row k holds old star perm[k]
     shuffled = mc.identification_rows(observed.ids, db.ids[perm])
-    np.testing.assert_array_equal(shuffled, np.where(ok, perm.argsort()[np.maximum(id_map, 0)],
-                                                     -1))
+    np.testing.assert_array_equal(shuffled, np.where(ok, perm.argsort()[np.maximum(id_map, 0)], -1))
 
 
 def test_true_identities_of_simulated_scenes(setup):
@@ -100,10 +99,26 @@ def _manual_counts(setup, n, seed, identifier=identify_reference):
     scenes, truth = mc.simulate_range(setup, jax.random.PRNGKey(seed), 0, n)
     vec, mag, col, mask = scenes.vectors, scenes.magnitudes, scenes.colours, scenes.mask
     rows, att, trunc = truth.ids, truth.attitudes, truth.truncated
-    res = identifier(setup.database, SimpleNamespace(vectors=vec, magnitudes=mag, colours=col,
-                                                     mask=mask), setup.pyramid)
-    c = dict.fromkeys(["truncated", "overflow", "ident", "gt1", "gt30", "ok", "stars", "got",
-                       "correct", "wrong_scenes"], 0)
+    res = identifier(
+        setup.database,
+        SimpleNamespace(vectors=vec, magnitudes=mag, colours=col, mask=mask),
+        setup.pyramid,
+    )
+    c = dict.fromkeys(
+        [
+            "truncated",
+            "overflow",
+            "ident",
+            "gt1",
+            "gt30",
+            "ok",
+            "stars",
+            "got",
+            "correct",
+            "wrong_scenes",
+        ],
+        0,
+    )
     err_sum = 0.0
     for s in range(n):
         if trunc[s]:
@@ -140,31 +155,48 @@ def test_counts_of_a_tiny_run_add_up(setup, reference_run):
     c = r.counts
     assert r.n_scenes == c["scenes"] == 250 and r.chunks == ((0, 100), (100, 200), (200, 250))
     assert c["scenes"] == c["scored"] + c["truncated"] + c["overflow"]
-    assert c["scored"] == sum(c[k] for k in ("status_identified", "status_no_match",
-                                             "status_ambiguous", "status_too_few_stars",
-                                             "status_gave_up"))
+    assert c["scored"] == sum(
+        c[k]
+        for k in (
+            "status_identified",
+            "status_no_match",
+            "status_ambiguous",
+            "status_too_few_stars",
+            "status_gave_up",
+        )
+    )
     assert c["status_identified"] == c["success"] + c["error_gt_1deg"] + c["attitude_nonfinite"]
     assert c["error_gt_30deg"] <= c["error_gt_1deg"]
     assert int(r.histogram.sum()) == c["status_identified"] - c["attitude_nonfinite"]
     assert c["stars_identified"] == c["stars_correct"] + c["stars_incorrect"]
-    assert c["stars_incorrect"] >= c["stars_incorrect_false"] + \
-        c["stars_incorrect_not_in_catalogue"]
+    assert (
+        c["stars_incorrect"] >= c["stars_incorrect_false"] + c["stars_incorrect_not_in_catalogue"]
+    )
     assert c["stars_observed"] >= c["stars_identified"] and c["stars_false"] == 0
     q = r.rates()
-    assert q["success rate (attitude error < 1 deg)"] + q["rate of attitude error > 1 deg"] + \
-        q["failure rate (no attitude)"] == pytest.approx(1.0)
+    assert q["success rate (attitude error < 1 deg)"] + q["rate of attitude error > 1 deg"] + q[
+        "failure rate (no attitude)"
+    ] == pytest.approx(1.0)
     assert q["success rate (attitude error < 1 deg)"] > 0.95
     assert 30 < q["mean attitude error of successes [arcsec]"] < 300
     # the same numbers from an independent per-scene loop
     m, err_sum = _manual_counts(setup, 250, SEED)
     assert (m["truncated"], m["overflow"]) == (c["truncated"], c["overflow"])
     assert (m["ident"], m["gt1"], m["gt30"], m["ok"]) == (
-        c["status_identified"], c["error_gt_1deg"], c["error_gt_30deg"], c["success"])
+        c["status_identified"],
+        c["error_gt_1deg"],
+        c["error_gt_30deg"],
+        c["success"],
+    )
     assert (m["stars"], m["got"], m["correct"], m["wrong_scenes"]) == (
-        c["stars_observed"], c["stars_identified"], c["stars_correct"],
-        c["scenes_with_incorrect_star"])
-    assert q["mean attitude error of successes [arcsec]"] == pytest.approx(err_sum / m["ok"],
-                                                                          rel=1e-9)
+        c["stars_observed"],
+        c["stars_identified"],
+        c["stars_correct"],
+        c["scenes_with_incorrect_star"],
+    )
+    assert q["mean attitude error of successes [arcsec]"] == pytest.approx(
+        err_sum / m["ok"], rel=1e-9
+    )
 
 
 def test_chunk_size_does_not_change_the_metrics(setup, reference_run):
@@ -173,14 +205,14 @@ def test_chunk_size_does_not_change_the_metrics(setup, reference_run):
     assert r50.counts == reference_run.counts
     np.testing.assert_array_equal(r50.histogram, reference_run.histogram)
     other = mc.run_monte_carlo(setup, 100, SEED + 1, chunk=100, progress=False)
-    assert other.counts != mc.run_monte_carlo(setup, 100, SEED, chunk=100,
-                                              progress=False).counts
+    assert other.counts != mc.run_monte_carlo(setup, 100, SEED, chunk=100, progress=False).counts
 
 
 def test_interrupted_run_resumes_and_extends(setup, reference_run, tmp_path):
     out = tmp_path / "mc"
-    part = mc.run_monte_carlo(setup, 200, SEED, chunk=50, out_dir=out, progress=False,
-                              max_chunks=2)  # "interrupted" after 2 of 4 chunks
+    part = mc.run_monte_carlo(
+        setup, 200, SEED, chunk=50, out_dir=out, progress=False, max_chunks=2
+    )  # "interrupted" after 2 of 4 chunks
     assert part.n_scenes == 100 and part.computed == 100
     assert len(list(out.glob("chunk_*.json"))) == 2
     (out / "chunk_0000000100_0000000150.json.tmp99").write_text("{half a fi")  # a dead write
@@ -216,8 +248,10 @@ def test_tampered_chunk_stops_the_run_naming_it(setup, tmp_path):
     assert again.computed == 50 and again.counts == direct.counts
 
 
-@pytest.mark.parametrize("kwargs", [dict(n_scenes=2.5), dict(n_scenes=-1), dict(chunk=0),
-                                    dict(seed=1.9), dict(max_chunks=-1)])
+@pytest.mark.parametrize(
+    "kwargs",
+    [dict(n_scenes=2.5), dict(n_scenes=-1), dict(chunk=0), dict(seed=1.9), dict(max_chunks=-1)],
+)
 def test_run_arguments_are_integers(setup, kwargs):
     args = dict(n_scenes=10, seed=SEED, chunk=10) | kwargs
     with pytest.raises(ValueError, match="must be an integer"):
@@ -227,14 +261,19 @@ def test_run_arguments_are_integers(setup, kwargs):
 def test_plan_covers_without_overlap():
     on_disk = {k: f"{k}" for k in [(0, 50), (50, 100), (100, 300), (120, 170)]}
     plan = mc._plan(on_disk, 250, 100)  # (100, 300) ends past 250: not used
-    assert [(s, e) for s, e, _ in plan] == [(0, 50), (50, 100), (100, 120), (120, 170),
-                                             (170, 200), (200, 250)]
+    assert [(s, e) for s, e, _ in plan] == [
+        (0, 50),
+        (50, 100),
+        (100, 120),
+        (120, 170),
+        (170, 200),
+        (200, 250),
+    ]
     assert [p is None for *_, p in plan] == [False, False, True, False, True, True]
 
 
 def test_truncated_and_overflowed_scenes_are_counted_apart(setup):
-    small = dataclasses.replace(setup, observation=dataclasses.replace(setup.observation,
-                                                                       n_max=12))
+    small = dataclasses.replace(setup, observation=dataclasses.replace(setup.observation, n_max=12))
     r = mc.run_monte_carlo(small, 100, SEED, chunk=100, progress=False)
     scenes, truth = mc.simulate_range(small, jax.random.PRNGKey(SEED), 0, 100)
     mask, trunc = scenes.mask, truth.truncated
@@ -281,8 +320,9 @@ def _start_run(out: Path, log: Path) -> subprocess.Popen:
                            progress=False)
     """)
     with log.open("w") as err:
-        return subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.DEVNULL,
-                                stderr=err)
+        return subprocess.Popen(
+            [sys.executable, "-c", script], stdout=subprocess.DEVNULL, stderr=err
+        )
 
 
 def _first_chunk(proc: subprocess.Popen, out: Path, log: Path) -> list[Path]:
@@ -327,8 +367,10 @@ def test_a_second_process_cannot_use_a_running_folder(setup, reference_run, tmp_
     try:
         _first_chunk(proc, out, log)
         for seed in (SEED + 1, SEED):
-            with pytest.raises(mc.CheckpointError, match=re.escape(
-                    f"{out} is in use by another Monte Carlo run (PID {proc.pid})")):
+            with pytest.raises(
+                mc.CheckpointError,
+                match=re.escape(f"{out} is in use by another Monte Carlo run (PID {proc.pid})"),
+            ):
                 mc.run_monte_carlo(setup, 250, seed, chunk=CHUNK, out_dir=out, progress=False)
         assert proc.poll() is None  # the refusals did not disturb the running one
         assert proc.wait(timeout=120) == 0, log.read_text()

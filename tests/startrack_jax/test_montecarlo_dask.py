@@ -23,11 +23,13 @@ def setup():
 
 
 def test_two_workers_equal_one_process(setup, tmp_path):
-    one = mc.run_monte_carlo(setup, 1200, seed=3, chunk=150, out_dir=tmp_path / "one",
-                             progress=False)
+    one = mc.run_monte_carlo(
+        setup, 1200, seed=3, chunk=150, out_dir=tmp_path / "one", progress=False
+    )
     with client_for(workers=2) as client:
-        two = mc.run_monte_carlo(setup, 1200, seed=3, chunk=150, out_dir=tmp_path / "two",
-                                 progress=False, client=client)
+        two = mc.run_monte_carlo(
+            setup, 1200, seed=3, chunk=150, out_dir=tmp_path / "two", progress=False, client=client
+        )
     assert two.counts == one.counts
     np.testing.assert_array_equal(two.histogram, one.histogram)
     assert two.chunks == one.chunks and two.computed == 1200
@@ -36,8 +38,9 @@ def test_two_workers_equal_one_process(setup, tmp_path):
         ca, cb = json.loads(a.read_text()), json.loads(b.read_text())
         assert ca["counts"] == cb["counts"] and ca["histogram"] == cb["histogram"]
     # a resumed run on the checkpoints computes nothing and sums the same
-    again = mc.run_monte_carlo(setup, 1200, seed=3, chunk=150, out_dir=tmp_path / "two",
-                               progress=False)
+    again = mc.run_monte_carlo(
+        setup, 1200, seed=3, chunk=150, out_dir=tmp_path / "two", progress=False
+    )
     assert again.computed == 0 and again.counts == one.counts
 
 

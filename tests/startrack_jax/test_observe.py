@@ -27,6 +27,17 @@ def test_detection_curve_hits_thesis_anchors():
     np.testing.assert_allclose(p, [0.99, 0.50, 0.01], atol=2e-4)
 
 
+def test_centroid_scale_touches_the_centroid_sigma_only():
+    c = ob.analytic_curves()
+    assert c.with_centroid_scale(1.0) is c  # the default keeps every result bit-for-bit
+    s = c.with_centroid_scale(1.25)
+    np.testing.assert_allclose(s.centroid_sigma_px, 1.25 * c.centroid_sigma_px, rtol=1e-12)
+    for name in ("detection", "magnitude_sigma", "magnitude_bias"):
+        np.testing.assert_array_equal(getattr(s, name), getattr(c, name))
+    with pytest.raises(ValueError, match="> 0"):
+        c.with_centroid_scale(0.0)
+
+
 def test_same_seed_same_scenes_whatever_the_chunking(index):
     cfg, key = ob.ObservationConfig(), jax.random.PRNGKey(3)
     whole, truth = ob.simulate(index, cfg, key, 50)
@@ -36,10 +47,12 @@ def test_same_seed_same_scenes_whatever_the_chunking(index):
     # since XLA may vectorise a batch of 20 and of 50 differently (1 ulp)
     np.testing.assert_array_equal(np.concatenate([ta.ids, tb.ids]), truth.ids)
     np.testing.assert_array_equal(np.concatenate([a.mask, b.mask]), whole.mask)
-    np.testing.assert_allclose(np.concatenate([a.vectors, b.vectors]), whole.vectors,
-                               rtol=0, atol=1e-15)
-    np.testing.assert_allclose(np.concatenate([a.magnitudes, b.magnitudes]), whole.magnitudes,
-                               rtol=0, atol=1e-14)
+    np.testing.assert_allclose(
+        np.concatenate([a.vectors, b.vectors]), whole.vectors, rtol=0, atol=1e-15
+    )
+    np.testing.assert_allclose(
+        np.concatenate([a.magnitudes, b.magnitudes]), whole.magnitudes, rtol=0, atol=1e-14
+    )
 
 
 def test_observed_vectors_are_noisy_true_directions(index, catalogue):
@@ -61,8 +74,14 @@ def test_statistics_match_numpy_reference(index, catalogue):
     n = 400
     att = np.asarray(random_rotations(jax.random.PRNGKey(9), n))
     scenes, truth = ob.simulate(index, cfg, jax.random.PRNGKey(1), n, attitudes=att)
-    ref = simulate_reference(catalogue.unit_vectors(), catalogue.magnitude("V"),
-                             ob.analytic_curves(), cfg, att, np.random.default_rng(0))
+    ref = simulate_reference(
+        catalogue.unit_vectors(),
+        catalogue.magnitude("V"),
+        ob.analytic_curves(),
+        cfg,
+        att,
+        np.random.default_rng(0),
+    )
     ours = np.asarray(scenes.mask).sum(1)
     theirs = np.array([len(s) for s in ref])
     se = np.sqrt(ours.var() / n + theirs.var() / n)
@@ -89,8 +108,9 @@ def test_plain_mode_is_exact_and_complete(index, catalogue):
         inside = (z > 0) & (abs(local[:, 0]) <= t * z) & (abs(local[:, 1]) <= t * z) & (mags < 4)
         got = np.asarray(truth.ids[k])[np.asarray(scenes.mask[k])]
         assert set(got) == set(np.flatnonzero(inside))
-        np.testing.assert_allclose(np.asarray(scenes.vectors[k])[np.asarray(scenes.mask[k])],
-                                   local[got], atol=1e-12)
+        np.testing.assert_allclose(
+            np.asarray(scenes.vectors[k])[np.asarray(scenes.mask[k])], local[got], atol=1e-12
+        )
 
 
 def test_orders_brightest_false_stars_and_truncation(index):
@@ -135,16 +155,19 @@ def test_attitude_error_exact_and_first_order_agree_for_small_angles():
     assert np.all(np.asarray(attitude_error(a, small, exact=True)) > 0)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(n_scenes=2.5), "n_scenes must be an integer"),
-    (dict(n_scenes=-1), "n_scenes must be an integer"),
-    (dict(n_scenes=True), "n_scenes must be an integer"),
-    (dict(n_scenes=ob.MAX_SCENES_PER_CALL + 1), "run_monte_carlo"),
-    (dict(n_scenes=10**8), "run_monte_carlo"),
-    (dict(n_scenes=2, start=-3), "start must be an integer"),
-    (dict(n_scenes=2, start=1.0), "start must be an integer"),
-    (dict(n_scenes=2, attitudes=np.eye(3)[None]), "attitudes must have shape"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(n_scenes=2.5), "n_scenes must be an integer"),
+        (dict(n_scenes=-1), "n_scenes must be an integer"),
+        (dict(n_scenes=True), "n_scenes must be an integer"),
+        (dict(n_scenes=ob.MAX_SCENES_PER_CALL + 1), "run_monte_carlo"),
+        (dict(n_scenes=10**8), "run_monte_carlo"),
+        (dict(n_scenes=2, start=-3), "start must be an integer"),
+        (dict(n_scenes=2, start=1.0), "start must be an integer"),
+        (dict(n_scenes=2, attitudes=np.eye(3)[None]), "attitudes must have shape"),
+    ],
+)
 def test_simulate_checks_its_integers_before_building_anything(index, kwargs, match):
     with pytest.raises(ValueError, match=match):
         ob.simulate(index, ob.ObservationConfig(), jax.random.PRNGKey(0), **kwargs)

@@ -50,8 +50,13 @@ def test_a_bad_value_where_mask_is_true_is_refused(arrays, data):
     scenes, entries = np.nonzero(mask)
     pick = data.draw(st.integers(0, len(scenes) - 1))
     b, n = int(scenes[pick]), int(entries[pick])
-    what = data.draw(st.sampled_from(["vector", "scale", "magnitude", "colour"]
-                                     if c.shape[-1] else ["vector", "scale", "magnitude"]))
+    what = data.draw(
+        st.sampled_from(
+            ["vector", "scale", "magnitude", "colour"]
+            if c.shape[-1]
+            else ["vector", "scale", "magnitude"]
+        )
+    )
     if what == "vector":
         v[b, n, data.draw(st.integers(0, 2))] = data.draw(st.sampled_from(BAD))
         match = "vectors must be finite"
@@ -63,7 +68,8 @@ def test_a_bad_value_where_mask_is_true_is_refused(arrays, data):
         match = "magnitudes must be finite or NaN"
     else:
         c[b, n, data.draw(st.integers(0, c.shape[-1] - 1))] = data.draw(
-            st.sampled_from([np.inf, -np.inf]))
+            st.sampled_from([np.inf, -np.inf])
+        )
         match = "colours must be finite or NaN"
     with pytest.raises(UsageError, match=f"{match}.* where mask is True: scene {b}, entry {n} "):
         Scenes.from_arrays(v, m, mask, c)
@@ -79,8 +85,15 @@ def test_mask_must_be_boolean(mask):
     Scenes.from_arrays(v, np.zeros((1, 2)), [[1, 0]])  # 0/1 integers are fine
 
 
-@pytest.mark.parametrize("shapes", [((2, 3, 3), (2, 3), (2, 4)), ((2, 3, 2), (2, 3), (2, 3)),
-                                    ((3, 3), (3,), (3,)), ((2, 3, 3), (3, 2), (2, 3))])
+@pytest.mark.parametrize(
+    "shapes",
+    [
+        ((2, 3, 3), (2, 3), (2, 4)),
+        ((2, 3, 2), (2, 3), (2, 3)),
+        ((3, 3), (3,), (3,)),
+        ((2, 3, 3), (3, 2), (2, 3)),
+    ],
+)
 def test_shapes_are_checked(shapes):
     sv, sm, sk = shapes
     v = np.zeros(sv)
@@ -88,5 +101,9 @@ def test_shapes_are_checked(shapes):
     with pytest.raises(UsageError, match="need vectors"):
         Scenes.from_arrays(v, np.zeros(sm), np.ones(sk, bool))
     with pytest.raises(UsageError, match="colours must be"):
-        Scenes.from_arrays(np.tile([0.0, 0, 1], (2, 3, 1)), np.zeros((2, 3)),
-                           np.ones((2, 3), bool), np.zeros((2, 3)))
+        Scenes.from_arrays(
+            np.tile([0.0, 0, 1], (2, 3, 1)),
+            np.zeros((2, 3)),
+            np.ones((2, 3), bool),
+            np.zeros((2, 3)),
+        )

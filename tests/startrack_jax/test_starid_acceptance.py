@@ -108,3 +108,16 @@ def test_bad_threshold():
         PyramidConfig(max_false_match=0.0)
     with pytest.raises(ValueError, match="max_false_match"):
         PyramidConfig(max_false_match=1.5)
+
+
+def test_tolerance_from_the_noise():
+    """δθ = k √2 σ (``PyramidConfig.for_noise``): at the thesis' σ ≈ 70″ the sweep's k gives a
+    δθ between the thesis' 170″ and our sweep's best 190″."""
+    from startrack_jax.starid.config import K_PAIR
+
+    cfg = PyramidConfig.v03().for_noise(70.0)
+    assert cfg.tolerance_arcsec == pytest.approx(K_PAIR * math.sqrt(2) * 70.0, rel=1e-15)
+    assert 170.0 <= cfg.tolerance_arcsec <= 190.0
+    assert cfg.magnitude_tolerance == PyramidConfig.v03().magnitude_tolerance
+    with pytest.raises(ValueError, match="positive"):
+        PyramidConfig.v03().for_noise(-1.0)

@@ -53,8 +53,9 @@ def _assert_same(ref, got, what):
     assert np.all(np.isfinite(got["attitudes"][ok])), f"{what}: non-finite attitude"
     assert np.all(np.isfinite(ref.attitudes[ok]))
     assert np.all(np.isnan(got["attitudes"][~ok])) and np.all(np.isnan(ref.attitudes[~ok]))
-    np.testing.assert_allclose(got["attitudes"][ok], ref.attitudes[ok], rtol=0, atol=1e-9,
-                               err_msg=what)
+    np.testing.assert_allclose(
+        got["attitudes"][ok], ref.attitudes[ok], rtol=0, atol=1e-9, err_msg=what
+    )
 
 
 def _with_rule_applied(scenes, cfg):
@@ -88,8 +89,11 @@ def _true_stars(rng, count, radius_deg=15.0):
 def _false_stars(rng, count):
     t = math.tan(math.radians(FOV / 2))
     v = np.column_stack([rng.uniform(-t, t, (count, 2)), np.ones(count)])
-    return (v / np.linalg.norm(v, axis=1, keepdims=True), rng.uniform(1.0, 5.0, count),
-            rng.uniform(-0.5, 2.0, (count, 2)))
+    return (
+        v / np.linalg.norm(v, axis=1, keepdims=True),
+        rng.uniform(1.0, 5.0, count),
+        rng.uniform(-0.5, 2.0, (count, 2)),
+    )
 
 
 def _onto_great_circle(v, rng):
@@ -112,16 +116,16 @@ FIELDS = ("vector", "magnitude", "colour")
 def scene(draw):
     """One adversarial scene of N_MAX entries: (vectors, magnitudes, colours, mask)."""
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
-    kind = draw(st.sampled_from(["true", "true", "mirror", "collinear", "crowded", "false",
-                                 "empty"]))
+    kind = draw(
+        st.sampled_from(["true", "true", "mirror", "collinear", "crowded", "false", "empty"])
+    )
     n_true = 0 if kind in ("false", "empty") else draw(st.integers(3, 24))
     v, m, c = _true_stars(rng, n_true)
     if kind == "mirror":
         v[:, 0] = -v[:, 0]
     elif kind == "collinear":
         v = _onto_great_circle(v, rng)
-    n_false = {"empty": 0, "crowded": draw(st.integers(10, 24))}.get(kind, draw(
-        st.integers(0, 4)))
+    n_false = {"empty": 0, "crowded": draw(st.integers(10, 24))}.get(kind, draw(st.integers(0, 4)))
     fv, fm, fc = _false_stars(rng, n_false)
     v, m, c = np.vstack([v, fv]), np.concatenate([m, fm]), np.vstack([c, fc])
     n_dup = min(draw(st.integers(0, 3)), len(v))
@@ -160,7 +164,8 @@ def scene(draw):
 
 
 batches = st.lists(scene(), min_size=B, max_size=B).map(
-    lambda xs: _batch(*(np.stack(a) for a in zip(*xs, strict=True))))
+    lambda xs: _batch(*(np.stack(a) for a in zip(*xs, strict=True)))
+)
 
 
 # ----------------------------------------------------------------------------- properties
@@ -194,7 +199,7 @@ def _identified_scenes(seed):
     mask = np.zeros((B, N_MAX), bool)
     for b in range(B):
         v, m, c = _true_stars(rng, 8)
-        vec[b, :len(v)], mag[b, :len(v)], col[b, :len(v)], mask[b, :len(v)] = v, m, c, True
+        vec[b, : len(v)], mag[b, : len(v)], col[b, : len(v)], mask[b, : len(v)] = v, m, c, True
     return _batch(vec, mag, col, mask)
 
 
@@ -205,8 +210,7 @@ def test_non_finite_padding_leaves_the_attitude_finite(value):
     clean = _identified_scenes(3)
     ref, got = _both(clean, cfg)
     assert np.all(ref.status == Status.IDENTIFIED)
-    dirty = _batch(clean.vectors.copy(), clean.magnitudes.copy(), clean.colours.copy(),
-                   clean.mask)
+    dirty = _batch(clean.vectors.copy(), clean.magnitudes.copy(), clean.colours.copy(), clean.mask)
     pad = ~clean.mask
     dirty.vectors[pad], dirty.magnitudes[pad], dirty.colours[pad] = value, value, value
     ref2, got2 = _both(dirty, cfg)
@@ -221,8 +225,7 @@ def test_non_finite_padding_leaves_the_attitude_finite(value):
 def test_a_non_finite_real_entry_counts_as_masked(name, field):
     cfg = CONFIGS[name]
     clean = _identified_scenes(4)
-    dirty = _batch(clean.vectors.copy(), clean.magnitudes.copy(), clean.colours.copy(),
-                   clean.mask)
+    dirty = _batch(clean.vectors.copy(), clean.magnitudes.copy(), clean.colours.copy(), clean.mask)
     for b, value in zip(range(B), (np.nan, np.inf, -np.inf, np.nan), strict=True):
         if field == "vector":
             dirty.vectors[b, b, b % 3] = value

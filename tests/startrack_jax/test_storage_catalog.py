@@ -44,8 +44,15 @@ def _table(n: int = 200, seed: int = 1) -> StarTable:
     b_v[5] = np.nan
     nan = np.full(n, np.nan)
     return StarTable(
-        catalog="hip2", ids=rng.integers(0, 2**32, n), ra=ra, dec=dec, epoch=2020.0,
-        pm_ra=nan, pm_dec=nan, parallax=nan, magnitudes={"V": v},
+        catalog="hip2",
+        ids=rng.integers(0, 2**32, n),
+        ra=ra,
+        dec=dec,
+        epoch=2020.0,
+        pm_ra=nan,
+        pm_dec=nan,
+        parallax=nan,
+        magnitudes={"V": v},
         colours={("B", "V"): b_v, ("V", "I"): v_i},
         flags={"merged": rng.random(n) < 0.3, "multiple": rng.random(n) < 0.3},
     )
@@ -94,9 +101,15 @@ def test_crc8_check_value() -> None:
 
 def test_bytes_follow_tables_d1_d2(tmp_path: Path) -> None:
     one = StarTable(
-        catalog="hip2", ids=np.array([12345]), ra=np.array([np.pi]), dec=np.array([0.0]),
-        epoch=1991.25, pm_ra=np.full(1, np.nan), pm_dec=np.full(1, np.nan),
-        parallax=np.full(1, np.nan), magnitudes={"V": np.array([1.234])},
+        catalog="hip2",
+        ids=np.array([12345]),
+        ra=np.array([np.pi]),
+        dec=np.array([0.0]),
+        epoch=1991.25,
+        pm_ra=np.full(1, np.nan),
+        pm_dec=np.full(1, np.nan),
+        parallax=np.full(1, np.nan),
+        magnitudes={"V": np.array([1.234])},
         colours={("B", "V"): np.array([-0.5]), ("V", "I"): np.array([1.0])},
         flags={"merged": np.array([True]), "multiple": np.array([False])},
     )
@@ -145,8 +158,9 @@ def test_round_trip_byte_exact(tmp_path: Path, colour: bool) -> None:
     if colour:
         assert list(back.colours) == list(COLOURS)
         for pair in COLOURS:
-            np.testing.assert_allclose(back.colour(*pair), table.colour(*pair), rtol=0,
-                                       atol=0.0005 + 1e-12)
+            np.testing.assert_allclose(
+                back.colour(*pair), table.colour(*pair), rtol=0, atol=0.0005 + 1e-12
+            )
     else:
         assert back.colours == {}
 
@@ -173,7 +187,7 @@ def test_every_flipped_byte_is_detected(tmp_path: Path) -> None:
     bad = tmp_path / "bad.cat"
     for i in range(len(data)):
         for mask in (0x01, 0x80, 0xFF):  # lowest bit, highest bit, whole byte
-            bad.write_bytes(data[:i] + bytes([data[i] ^ mask]) + data[i + 1:])
+            bad.write_bytes(data[:i] + bytes([data[i] ^ mask]) + data[i + 1 :])
             with pytest.raises(ValueError):
                 read_storage_catalog(bad)
 
@@ -201,54 +215,91 @@ def test_trailing_bytes(tmp_path: Path) -> None:
         read_storage_catalog(tmp_path / "t.cat")
 
 
-@pytest.mark.parametrize("offset, value, match", [
-    (0, b"SCAU", "magic"), (4, b"\x02", "unsupported"), (5, b"\x02", "unsupported"),
-    (5, b"\x01", "record size"), (42, b"\x01", "unsupported"), (32, b"\0", "band"),
-    (34, b"B", "band"), (24, b"\xff", "ASCII"),
-])
+@pytest.mark.parametrize(
+    "offset, value, match",
+    [
+        (0, b"SCAU", "magic"),
+        (4, b"\x02", "unsupported"),
+        (5, b"\x02", "unsupported"),
+        (5, b"\x01", "record size"),
+        (42, b"\x01", "unsupported"),
+        (32, b"\0", "band"),
+        (34, b"B", "band"),
+        (24, b"\xff", "ASCII"),
+    ],
+)
 def test_bad_header(tmp_path: Path, offset: int, value: bytes, match: str) -> None:
     data = _write(_table(8), tmp_path / "s.cat", colour=False)
-    patched = data[:offset] + value + data[offset + len(value):]
+    patched = data[:offset] + value + data[offset + len(value) :]
     (tmp_path / "h.cat").write_bytes(_reseal(patched))
     with pytest.raises(ValueError, match=match):
         read_storage_catalog(tmp_path / "h.cat")
 
 
-@pytest.mark.parametrize("offset, value, match", [
-    (0, struct.pack("<B", 0x04), "flag"), (2, struct.pack("<h", 30001), "reserved"),
-    (2, struct.pack("<h", -30001), "reserved"), (8, struct.pack("<I", SCALE), "reserved"),
-    (12, struct.pack("<I", SCALE + 1), "reserved"), (16, struct.pack("<h", -32767), "reserved"),
-])
+@pytest.mark.parametrize(
+    "offset, value, match",
+    [
+        (0, struct.pack("<B", 0x04), "flag"),
+        (2, struct.pack("<h", 30001), "reserved"),
+        (2, struct.pack("<h", -30001), "reserved"),
+        (8, struct.pack("<I", SCALE), "reserved"),
+        (12, struct.pack("<I", SCALE + 1), "reserved"),
+        (16, struct.pack("<h", -32767), "reserved"),
+    ],
+)
 def test_reserved_record_values(tmp_path: Path, offset: int, value: bytes, match: str) -> None:
     data = _write(_table(8), tmp_path / "s.cat", colour=True)
     read_storage_catalog(tmp_path / "s.cat")
     (tmp_path / "ok.cat").write_bytes(_reseal(data))
     read_storage_catalog(tmp_path / "ok.cat")  # _reseal alone changes nothing
     at = 48 + 20 + offset  # second record
-    (tmp_path / "r.cat").write_bytes(_reseal(data[:at] + value + data[at + len(value):]))
+    (tmp_path / "r.cat").write_bytes(_reseal(data[:at] + value + data[at + len(value) :]))
     with pytest.raises(ValueError, match=match):
         read_storage_catalog(tmp_path / "r.cat")
 
 
 def _altered(**changes) -> StarTable:
     table = _table(10)
-    columns = {"ra": table.ra.copy(), "dec": table.dec.copy(), "ids": table.ids.copy(),
-               "V": table.magnitude("V").copy(), "B-V": table.colour("B", "V").copy()}
+    columns = {
+        "ra": table.ra.copy(),
+        "dec": table.dec.copy(),
+        "ids": table.ids.copy(),
+        "V": table.magnitude("V").copy(),
+        "B-V": table.colour("B", "V").copy(),
+    }
     for name, value in changes.items():
         columns[name.replace("_", "-")][3] = value
     return StarTable(
-        catalog=table.catalog, ids=columns["ids"], ra=columns["ra"], dec=columns["dec"],
-        epoch=table.epoch, pm_ra=table.pm_ra, pm_dec=table.pm_dec, parallax=table.parallax,
+        catalog=table.catalog,
+        ids=columns["ids"],
+        ra=columns["ra"],
+        dec=columns["dec"],
+        epoch=table.epoch,
+        pm_ra=table.pm_ra,
+        pm_dec=table.pm_dec,
+        parallax=table.parallax,
         magnitudes={"V": columns["V"]},
         colours={("B", "V"): columns["B-V"], ("V", "I"): table.colour("V", "I")},
         flags=table.flags,
     )
 
 
-@pytest.mark.parametrize("changes", [
-    {"V": 30.001}, {"V": -31.0}, {"V": np.inf}, {"B_V": 40.0}, {"ra": -1e-9}, {"ra": 7.0},
-    {"ra": np.nan}, {"dec": 1.6}, {"dec": np.nan}, {"ids": -1}, {"ids": 2**32},
-])
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"V": 30.001},
+        {"V": -31.0},
+        {"V": np.inf},
+        {"B_V": 40.0},
+        {"ra": -1e-9},
+        {"ra": 7.0},
+        {"ra": np.nan},
+        {"dec": 1.6},
+        {"dec": np.nan},
+        {"ids": -1},
+        {"ids": 2**32},
+    ],
+)
 def test_unrepresentable_values_raise_on_write(tmp_path: Path, changes: dict) -> None:
     with pytest.raises(ValueError):
         write_storage_catalog(_altered(**changes), tmp_path / "s.cat", colour=True)
@@ -259,8 +310,9 @@ def test_bad_arguments_raise_on_write(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="2 colours"):
         write_storage_catalog(table, tmp_path / "s.cat", colour=True, colours=(("B", "V"),))
     with pytest.raises(ValueError, match="fit"):
-        write_storage_catalog(table, tmp_path / "s.cat", colours=(("B", "V"), ("V", "I_c")),
-                              colour=True)
+        write_storage_catalog(
+            table, tmp_path / "s.cat", colours=(("B", "V"), ("V", "I_c")), colour=True
+        )
     with pytest.raises(KeyError):
         write_storage_catalog(table, tmp_path / "s.cat", magnitude="Hp")
 
@@ -304,8 +356,9 @@ def test_working_catalog_of_monochrome_file_and_table(tmp_path: Path) -> None:
     angle = np.arctan2(sin, np.sum(wc.vectors * direct.vectors, axis=1))
     assert np.max(angle) < RA_QUANTUM  # within the quantisation
     with pytest.raises(ValueError, match="shape"):
-        WorkingCatalog("x", 2000.0, np.arange(2), np.zeros((2, 2)), "V", np.zeros(2), (),
-                       np.zeros((2, 0)))
+        WorkingCatalog(
+            "x", 2000.0, np.arange(2), np.zeros((2, 2)), "V", np.zeros(2), (), np.zeros((2, 0))
+        )
 
 
 # ---------------------------------------------------------------------------------------------

@@ -88,7 +88,7 @@ def test_cell_table_holds_every_star_within_the_window(setup):
     rng = np.random.default_rng(1)
     d = rng.normal(size=(5000, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
-    window = float(tdb.max_window)
+    window = tdb.max_window
     cells = np.asarray(jax.vmap(lambda x: cell_of(x, tdb.grid))(jnp.asarray(d)))
     table = np.asarray(tdb.cell_stars)
     for x, c in zip(d, cells, strict=True):

@@ -14,9 +14,22 @@ from startrack_jax.attitude import estimate_attitude
 from startrack_jax.starid.config import ARCSEC, Status
 
 
-def track_scene(vectors, magnitudes, catalogue, densities, prior, error_rad, sigma_arcsec,
-                k_sigma=5.0, max_false_match=1e-6, min_matches=3, max_stars=16,
-                magnitude_tolerance=None, catalogue_magnitudes=None, density_at=None):
+def track_scene(
+    vectors,
+    magnitudes,
+    catalogue,
+    densities,
+    prior,
+    error_rad,
+    sigma_arcsec,
+    k_sigma=5.0,
+    max_false_match=1e-6,
+    min_matches=3,
+    max_stars=16,
+    magnitude_tolerance=None,
+    catalogue_magnitudes=None,
+    density_at=None,
+):
     """(ids, status, attitude, P, k) of one scene; ``density_at(boresight)`` gives ρ [sr⁻¹]."""
     v = np.asarray(vectors, np.float64)
     valid = np.all(np.isfinite(v), axis=1)
@@ -43,9 +56,17 @@ def track_scene(vectors, magnitudes, catalogue, densities, prior, error_rad, sig
     rho = density_at(prior[2])
     p = -math.expm1(-rho * math.pi * wide**2)
     prob = min(1.0, float(stats.binom.sf(k - 1, n, p))) if k > 0 else 1.0
-    ok = k >= min_matches and prob <= max_false_match
-    status = (Status.IDENTIFIED if ok else Status.TOO_FEW_STARS if n < min_matches
-              else Status.REJECTED if k >= min_matches else Status.NO_MATCH)
+    jump = math.acos(min(1.0, max(-1.0, (np.trace(att @ np.asarray(prior).T) - 1) / 2)))
+    ok = k >= min_matches and prob <= max_false_match and jump <= wide
+    status = (
+        Status.IDENTIFIED
+        if ok
+        else Status.TOO_FEW_STARS
+        if n < min_matches
+        else Status.REJECTED
+        if k >= min_matches
+        else Status.NO_MATCH
+    )
     out = np.full(len(v), -1)
     if ok:
         out[use] = ids

@@ -32,15 +32,26 @@ def spots(shape: tuple[int, int], xy: np.ndarray, flux: np.ndarray, sigma: float
 @dataclass
 class Frame:
     image: np.ndarray
-    xy: np.ndarray          # true positions (n, 2)
-    flux: np.ndarray        # true totals (n,)
+    xy: np.ndarray  # true positions (n, 2)
+    flux: np.ndarray  # true totals (n,)
     column_offsets: np.ndarray
-    hot: np.ndarray         # (k, 2) (row, col) of hot pixels
+    hot: np.ndarray  # (k, 2) (row, col) of hot pixels
 
 
-def star_frame(rng: np.random.Generator, shape=(256, 256), n_stars=30, sigma=1.2,
-               flux=(300.0, 30000.0), level=100.0, noise=3.0, column_sigma=0.0,
-               n_hot=0, hot_value=200.0, margin=8, min_separation=0.0) -> Frame:
+def star_frame(
+    rng: np.random.Generator,
+    shape=(256, 256),
+    n_stars=30,
+    sigma=1.2,
+    flux=(300.0, 30000.0),
+    level=100.0,
+    noise=3.0,
+    column_sigma=0.0,
+    n_hot=0,
+    hot_value=200.0,
+    margin=8,
+    min_separation=0.0,
+) -> Frame:
     """A random star field: log-uniform fluxes, uniform positions ``margin`` px from the edges
     (and at least ``min_separation`` apart when > 0), Gaussian noise, column offsets N(0, σ_c),
     isolated hot pixels of value ``level + hot_value``."""

@@ -31,8 +31,9 @@ def test_matches_a_plain_numpy_implementation():
     np.testing.assert_allclose(np.asarray(got.image), after_col - row[:, None], atol=1e-12)
     only_cols = correct_column_bias(img, 40, 5, rows=False)
     np.testing.assert_allclose(np.asarray(only_cols), after_col, atol=1e-12)
-    np.testing.assert_allclose(np.asarray(line_bias(img, 40, 5, axis=-1)),
-                               numpy_line_bias(img.T, 40, 5), atol=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(line_bias(img, 40, 5, axis=-1)), numpy_line_bias(img.T, 40, 5), atol=1e-12
+    )
 
 
 @pytest.mark.parametrize("n_reject", [0, 1, 16, 17, 60])
@@ -40,8 +41,9 @@ def test_both_trimming_paths_match_numpy(n_reject):
     # n_reject <= 16 removes maxima one by one, more sorts: both equal the numpy sort
     img = np.random.default_rng(n_reject).gamma(2.0, 10.0, (200, 30))
     img[::7, ::3] = 5000.0  # ties among the largest
-    np.testing.assert_allclose(np.asarray(line_bias(img, 100, n_reject)),
-                               numpy_line_bias(img, 100, n_reject), rtol=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(line_bias(img, 100, n_reject)), numpy_line_bias(img, 100, n_reject), rtol=1e-12
+    )
 
 
 def test_samples_cover_the_column_at_regular_intervals():
@@ -53,10 +55,19 @@ def test_samples_cover_the_column_at_regular_intervals():
 def test_recovers_column_offsets_in_a_star_field():
     rng = np.random.default_rng(5)
     sigma, n_sample, n_reject = 1.5, 136, 8
-    f = star_frame(rng, shape=(1024, 256), n_stars=150, sigma=1.0, noise=sigma,
-                   column_sigma=2.0, n_hot=300, hot_value=500.0)
-    est = np.asarray(correct_column_bias(f.image, n_sample, n_reject, rows=False,
-                                         return_bias=True).column_bias)
+    f = star_frame(
+        rng,
+        shape=(1024, 256),
+        n_stars=150,
+        sigma=1.0,
+        noise=sigma,
+        column_sigma=2.0,
+        n_hot=300,
+        hot_value=500.0,
+    )
+    est = np.asarray(
+        correct_column_bias(f.image, n_sample, n_reject, rows=False, return_bias=True).column_bias
+    )
     err = est - f.column_offsets
     err -= err.mean()  # the common level (background, and the trimming's low bias) is not FPN
     # the trimmed mean of 128 of 136 Gaussian samples has σ ≈ σ_noise/√128 (slightly less: the
@@ -76,7 +87,7 @@ def test_rejection_protects_against_stars_and_hot_pixels():
     img = 100 + rng.normal(0, 1.0, (h, w))
     rows = np.array(sample_positions(h, n_sample))
     hit = np.arange(0, w, 2)
-    for k, j in enumerate(hit):                    # 3 bright sampled pixels in every other column
+    for k, j in enumerate(hit):  # 3 bright sampled pixels in every other column
         img[rows[[k % n_sample, (k + 20) % n_sample, (k + 40) % n_sample]], j] += 2000.0
     no_rej = np.asarray(line_bias(img, n_sample, 0))
     rej = np.asarray(line_bias(img, n_sample, 4))
@@ -105,20 +116,24 @@ def test_batch_equals_single_frames():
     imgs = np.random.default_rng(4).normal(10, 2, (3, 64, 48))
     batch = np.asarray(correct_column_bias(imgs, 32, 3))
     for i in range(3):
-        np.testing.assert_allclose(batch[i], np.asarray(correct_column_bias(imgs[i], 32, 3)),
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            batch[i], np.asarray(correct_column_bias(imgs[i], 32, 3)), atol=1e-12
+        )
 
 
-@pytest.mark.parametrize("image, n_sample, n_reject, match", [
-    (np.zeros((64, 64)), 10, 10, "n_reject"),
-    (np.zeros((64, 64)), 10, 12, "n_reject"),
-    (np.zeros((64, 64)), 10, -1, "n_reject"),
-    (np.zeros((64, 64)), 65, 2, "n_sample"),
-    (np.zeros((64, 64)), 0, 0, "n_reject|n_sample"),
-    (np.zeros(64), 10, 1, "rows, cols"),
-    (np.zeros((2, 2, 8, 8)), 4, 1, "rows, cols"),
-    (np.zeros((0, 8)), 4, 1, "empty"),
-])
+@pytest.mark.parametrize(
+    "image, n_sample, n_reject, match",
+    [
+        (np.zeros((64, 64)), 10, 10, "n_reject"),
+        (np.zeros((64, 64)), 10, 12, "n_reject"),
+        (np.zeros((64, 64)), 10, -1, "n_reject"),
+        (np.zeros((64, 64)), 65, 2, "n_sample"),
+        (np.zeros((64, 64)), 0, 0, "n_reject|n_sample"),
+        (np.zeros(64), 10, 1, "rows, cols"),
+        (np.zeros((2, 2, 8, 8)), 4, 1, "rows, cols"),
+        (np.zeros((0, 8)), 4, 1, "empty"),
+    ],
+)
 def test_bad_input_raises(image, n_sample, n_reject, match):
     with pytest.raises(ValueError, match=match):
         correct_column_bias(image, n_sample, n_reject)

@@ -17,8 +17,9 @@ from startrack_jax.sensor import curves as cv
 @pytest.fixture(scope="module")
 def measured():
     """4 magnitude bins × 98 stars (2 frames of 49 per bin): ~10 s on 2 cores."""
-    s = cv.CurveSimulation(magx_min=0.0, magx_max=6.0, magx_step=2.0, stars_per_bin=98,
-                           frames_per_batch=8)
+    s = cv.CurveSimulation(
+        magx_min=0.0, magx_max=6.0, magx_step=2.0, stars_per_bin=98, frames_per_batch=8
+    )
     return cv.image_curves(s, seed=3)
 
 
@@ -46,9 +47,18 @@ def test_observation_curves_apply_floors(measured):
 
 
 def test_anchor_interpolation():
-    m = cv.ImageCurves(np.array([3.0, 4.0, 5.0]), np.full(3, 10), np.array([10, 5, 0]),
-                       np.array([1.0, 0.5, 0.0]), np.zeros(3), np.ones(3), np.ones(3),
-                       np.zeros(3), 1.0, cv.CurveSimulation())
+    m = cv.ImageCurves(
+        np.array([3.0, 4.0, 5.0]),
+        np.full(3, 10),
+        np.array([10, 5, 0]),
+        np.array([1.0, 0.5, 0.0]),
+        np.zeros(3),
+        np.ones(3),
+        np.ones(3),
+        np.zeros(3),
+        1.0,
+        cv.CurveSimulation(),
+    )
     assert m.magx_at_detection(0.5) == pytest.approx(4.0)
     assert m.magx_at_detection(0.25) == pytest.approx(4.5)
     assert m.magx_at_detection(0.99) == pytest.approx(3.02)

@@ -20,8 +20,14 @@ def test_pointing_attitude_orientation():
         a, e = math.radians(ra), math.radians(dec)
         return [math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)]
 
-    x, y, front = (np.asarray(q) for q in project(cam, jnp.asarray(
-        [vec(305.0, 40.0), vec(305.1, 40.0), vec(305.0, 40.1)]), jnp.asarray(att)))
+    x, y, front = (
+        np.asarray(q)
+        for q in project(
+            cam,
+            jnp.asarray([vec(305.0, 40.0), vec(305.1, 40.0), vec(305.0, 40.1)]),
+            jnp.asarray(att),
+        )
+    )
     assert front.all()
     assert (x[0], y[0]) == pytest.approx((150.0, 100.0), abs=1e-9)  # boresight: the centre
     scale = 35e-3 / 7.8e-6 * math.radians(0.1)
@@ -35,9 +41,17 @@ def test_night_test_small_frame():
     deneb = int(np.flatnonzero(hip.ids == 102098)[0])
     ra, dec = math.degrees(hip.ra[deneb]), math.degrees(hip.dec[deneb])
     cam = foveon_camera(nx=160, ny=140)
-    res = night_test(cam, hip, {"Deneb": 102098}, pointing_attitude(ra, dec),
-                     jax.random.PRNGKey(0), n_frames=2, magnitude_limit=7.0, jitter_px=2.0,
-                     extinction_sigma_mag=0.0)
+    res = night_test(
+        cam,
+        hip,
+        {"Deneb": 102098},
+        pointing_attitude(ra, dec),
+        jax.random.PRNGKey(0),
+        n_frames=2,
+        magnitude_limit=7.0,
+        jitter_px=2.0,
+        extinction_sigma_mag=0.0,
+    )
     assert res.found[0] == 2
     (t3,), (t4,) = res.table_3_3(), res.table_3_4()
     for plane in "bgr":
@@ -55,5 +69,11 @@ def test_night_test_refuses_missing_star():
     hip = load_hipparcos2()
     cam = foveon_camera(nx=64, ny=64)
     with pytest.raises(ValueError, match="not in the rendered field"):
-        night_test(cam, hip, {"Deneb": 102098}, pointing_attitude(0.0, -60.0),
-                   jax.random.PRNGKey(0), n_frames=2)
+        night_test(
+            cam,
+            hip,
+            {"Deneb": 102098},
+            pointing_attitude(0.0, -60.0),
+            jax.random.PRNGKey(0),
+            n_frames=2,
+        )

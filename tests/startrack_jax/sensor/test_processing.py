@@ -47,8 +47,15 @@ def numpy_extract(img, min_pixels=3, max_pixels=200, b_ref=1.0):
     b = ndi.sum_labels(img - mu, labels, keep)
     com = np.array(ndi.center_of_mass(img - mu, labels, keep)).reshape(-1, 2)  # (row, col)
     first = np.array([np.flatnonzero(labels.ravel() == k)[0] for k in keep], dtype=int)
-    return dict(x=com[:, 1], y=com[:, 0], brightness=b, n_pixels=npix[ok],
-                magnitude=-2.5 * np.log10(b / b_ref), first_pixel=first, n_clusters=n)
+    return dict(
+        x=com[:, 1],
+        y=com[:, 0],
+        brightness=b,
+        n_pixels=npix[ok],
+        magnitude=-2.5 * np.log10(b / b_ref),
+        first_pixel=first,
+        n_clusters=n,
+    )
 
 
 def valid(stars, name):
@@ -61,8 +68,11 @@ def valid(stars, name):
 def test_background_matches_numpy():
     img = np.random.default_rng(0).gamma(4.0, 5.0, (300, 410))
     bkg = estimate_background(img, k_sigma=4.0)
-    np.testing.assert_allclose([float(bkg.mean), float(bkg.std), float(bkg.threshold)],
-                               numpy_background(img, k=4.0), rtol=1e-12)
+    np.testing.assert_allclose(
+        [float(bkg.mean), float(bkg.std), float(bkg.threshold)],
+        numpy_background(img, k=4.0),
+        rtol=1e-12,
+    )
 
 
 def test_background_of_gaussian_noise_is_its_truncated_moments():
@@ -70,8 +80,10 @@ def test_background_of_gaussian_noise_is_its_truncated_moments():
     mu, sigma = 100.0, 3.0
     z = stats.norm.ppf(1024 / 1088)
     t = stats.truncnorm(-np.inf, z, loc=mu, scale=sigma)
-    ours = [estimate_background(np.random.default_rng(s).normal(mu, sigma, (1024, 1024)))
-            for s in range(8)]
+    ours = [
+        estimate_background(np.random.default_rng(s).normal(mu, sigma, (1024, 1024)))
+        for s in range(8)
+    ]
     m = np.mean([float(b.mean) for b in ours])
     s = np.mean([float(b.std) for b in ours])
     # standard errors over 8 × 1024 samples: σ_t/√8192 for the mean, ≈ σ_t/√16384 for the std;
@@ -85,8 +97,7 @@ def test_background_of_gaussian_noise_is_its_truncated_moments():
 def test_background_is_robust_to_stars_and_hot_pixels():
     rng = np.random.default_rng(1)
     clean = star_frame(rng, shape=(512, 512), n_stars=0)
-    busy = clean.image + spots((512, 512), rng.uniform(20, 490, (100, 2)),
-                               np.full(100, 5e3), 1.5)
+    busy = clean.image + spots((512, 512), rng.uniform(20, 490, (100, 2)), np.full(100, 5e3), 1.5)
     busy[rng.integers(0, 512, 2000), rng.integers(0, 512, 2000)] += 1000.0
     a, b = estimate_background(clean.image), estimate_background(busy)
     # 100 stars and 2000 hot pixels light ~3.4 % of the pixels (> 1 σ above the level); the 64
@@ -104,10 +115,10 @@ def _busy_frame(seed):
     rng = np.random.default_rng(seed)
     f = star_frame(rng, shape=(300, 320), n_stars=45, sigma=1.3, n_hot=40, hot_value=300.0)
     img = f.image
-    img[20:40, 250:262] += 400.0   # a 240-pixel extended object: rejected (> 200 pixels)
-    img[60:70, 280:300] += 400.0   # exactly 200 pixels: accepted
-    img[100, 100:102] += 400.0     # 2 pixels: rejected; (hot pixels are 1-pixel clusters)
-    img[150, 150:153] += 400.0     # 3 pixels: accepted
+    img[20:40, 250:262] += 400.0  # a 240-pixel extended object: rejected (> 200 pixels)
+    img[60:70, 280:300] += 400.0  # exactly 200 pixels: accepted
+    img[100, 100:102] += 400.0  # 2 pixels: rejected; (hot pixels are 1-pixel clusters)
+    img[150, 150:153] += 400.0  # 3 pixels: accepted
     return img
 
 
@@ -123,8 +134,7 @@ def test_extraction_matches_a_scipy_pipeline(seed):
     assert {200, 3} <= set(ref["n_pixels"]) and 240 not in ref["n_pixels"]
     # float64 sums in a different order: agreement to rounding
     for name in ("x", "y", "brightness", "magnitude"):
-        np.testing.assert_allclose(valid(got, name), ref[name], rtol=1e-10, atol=1e-9,
-                                   err_msg=name)
+        np.testing.assert_allclose(valid(got, name), ref[name], rtol=1e-10, atol=1e-9, err_msg=name)
     # padding is zero, not garbage
     pad = ~np.asarray(got.mask)
     assert pad.any() and not np.asarray(got.x)[pad].any()
@@ -132,8 +142,16 @@ def test_extraction_matches_a_scipy_pipeline(seed):
 
 def test_extraction_finds_the_true_centroids():
     rng = np.random.default_rng(7)
-    f = star_frame(rng, shape=(256, 256), n_stars=25, sigma=1.2, flux=(2e4, 5e4), noise=2.0,
-                   margin=10, min_separation=12.0)
+    f = star_frame(
+        rng,
+        shape=(256, 256),
+        n_stars=25,
+        sigma=1.2,
+        flux=(2e4, 5e4),
+        noise=2.0,
+        margin=10,
+        min_separation=12.0,
+    )
     got = extract_stars(f.image)
     xy = np.c_[valid(got, "x"), valid(got, "y")]
     assert len(xy) == 25
@@ -144,8 +162,7 @@ def test_extraction_finds_the_true_centroids():
     assert d.max() < 0.02
     # Eq. 3.8 with B_ref = 1: m_obs = −2.5 log10(B). The threshold cuts the faint wings, so B
     # is a little below the true flux (measured 0.1–0.5 %): m_obs − m_true in (0, 0.01) mag
-    match = np.argmin(np.hypot(*(xy[:, None, :] - f.xy[None, :, :]).transpose(2, 0, 1)),
-                      axis=1)
+    match = np.argmin(np.hypot(*(xy[:, None, :] - f.xy[None, :, :]).transpose(2, 0, 1)), axis=1)
     dm = valid(got, "magnitude") + 2.5 * np.log10(f.flux[match])
     assert np.all((dm > 0) & (dm < 0.01))
 
@@ -153,14 +170,27 @@ def test_extraction_finds_the_true_centroids():
 def test_sep_agrees_on_isolated_stars():
     sep = pytest.importorskip("sep")
     rng = np.random.default_rng(11)
-    f = star_frame(rng, shape=(400, 400), n_stars=60, sigma=1.2, flux=(300.0, 3e4),
-                   noise=3.0, min_separation=15.0)
+    f = star_frame(
+        rng,
+        shape=(400, 400),
+        n_stars=60,
+        sigma=1.2,
+        flux=(300.0, 3e4),
+        noise=3.0,
+        min_separation=15.0,
+    )
     got = extract_stars(f.image)
     mu, thr = float(got.background.mean), float(got.background.threshold)
     # sep on the background-subtracted frame, same absolute threshold, no filtering, no
     # deblending, no cleaning, minarea 3: SExtractor's isophotal barycentre = Eq. 3.6/3.7
-    objs = sep.extract(np.ascontiguousarray(f.image - mu), thr - mu, minarea=3,
-                       filter_kernel=None, deblend_cont=1.0, clean=False)
+    objs = sep.extract(
+        np.ascontiguousarray(f.image - mu),
+        thr - mu,
+        minarea=3,
+        filter_kernel=None,
+        deblend_cont=1.0,
+        clean=False,
+    )
     objs = objs[objs["npix"] <= 200]
     ours = np.c_[valid(got, "x"), valid(got, "y")]
     assert len(objs) == len(ours) >= 40
@@ -195,17 +225,20 @@ def test_batch_equals_single_and_jit_wraps_the_whole_call():
     for i in range(2):
         single = extract_stars(frames[i], max_stars=64)
         jitted = fn(frames[i])
-        for a, b, c in zip(jax.tree.leaves(single), jax.tree.leaves(batch),
-                           jax.tree.leaves(jitted), strict=True):
+        for a, b, c in zip(
+            jax.tree.leaves(single), jax.tree.leaves(batch), jax.tree.leaves(jitted), strict=True
+        ):
             np.testing.assert_allclose(np.asarray(b)[i], np.asarray(a), rtol=1e-12)
             np.testing.assert_allclose(np.asarray(c), np.asarray(a), rtol=1e-12)
 
 
 def test_bias_option_runs_the_thesis_pipeline():
     rng = np.random.default_rng(3)
-    f = star_frame(rng, shape=(256, 256), n_stars=20, column_sigma=6.0, noise=2.0,
-                   flux=(100.0, 3000.0))
+    f = star_frame(
+        rng, shape=(256, 256), n_stars=20, column_sigma=6.0, noise=2.0, flux=(100.0, 3000.0)
+    )
     from startrack_jax.sensor.processing import correct_column_bias
+
     a = extract_stars(f.image, bias=(128, 8))
     b = extract_stars(correct_column_bias(f.image, 128, 8))
     np.testing.assert_array_equal(np.asarray(a.x), np.asarray(b.x))
@@ -215,16 +248,19 @@ def test_bias_option_runs_the_thesis_pipeline():
     assert int(a.n_stars) > int(raw.n_stars)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(image=np.zeros(10)), "rows, cols"),
-    (dict(image=np.zeros((0, 10))), "empty"),
-    (dict(image=np.zeros((64, 64)) + 1j), "real"),
-    (dict(image=np.zeros((64, 64)), min_pixels=0), "min_pixels"),
-    (dict(image=np.zeros((64, 64)), min_pixels=5, max_pixels=4), "min_pixels"),
-    (dict(image=np.zeros((64, 64)), bias=(10, 10)), "n_reject"),
-    (dict(image=np.zeros((16, 64))), "grid"),  # a 32-row grid on 16 rows
-    (dict(image=np.zeros((64, 64)), n_drop=1087), "n_drop"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(image=np.zeros(10)), "rows, cols"),
+        (dict(image=np.zeros((0, 10))), "empty"),
+        (dict(image=np.zeros((64, 64)) + 1j), "real"),
+        (dict(image=np.zeros((64, 64)), min_pixels=0), "min_pixels"),
+        (dict(image=np.zeros((64, 64)), min_pixels=5, max_pixels=4), "min_pixels"),
+        (dict(image=np.zeros((64, 64)), bias=(10, 10)), "n_reject"),
+        (dict(image=np.zeros((16, 64))), "grid"),  # a 32-row grid on 16 rows
+        (dict(image=np.zeros((64, 64)), n_drop=1087), "n_drop"),
+    ],
+)
 def test_bad_input_raises(kwargs, match):
     image = kwargs.pop("image")
     with pytest.raises(ValueError, match=match):
@@ -242,11 +278,13 @@ def test_window_centroid_matches_numpy_and_flags_edges():
     for k, (gx, gy) in enumerate(guesses):
         cx = int(np.clip(np.round(gx), 2, 47))
         cy = int(np.clip(np.round(gy), 2, 37))
-        p = img[cy - 2: cy + 3, cx - 2: cx + 3] - 3.0
-        yy, xx = np.mgrid[cy - 2: cy + 3, cx - 2: cx + 3]
-        np.testing.assert_allclose([float(got.x[k]), float(got.y[k]), float(got.brightness[k])],
-                                   [(p * xx).sum() / p.sum(), (p * yy).sum() / p.sum(), p.sum()],
-                                   rtol=1e-12)
+        p = img[cy - 2 : cy + 3, cx - 2 : cx + 3] - 3.0
+        yy, xx = np.mgrid[cy - 2 : cy + 3, cx - 2 : cx + 3]
+        np.testing.assert_allclose(
+            [float(got.x[k]), float(got.y[k]), float(got.brightness[k])],
+            [(p * xx).sum() / p.sum(), (p * yy).sum() / p.sum(), p.sum()],
+            rtol=1e-12,
+        )
     np.testing.assert_array_equal(np.asarray(got.inside), [True, False, False, True])
 
 
@@ -259,12 +297,15 @@ def test_window_recentre_moves_to_the_brightest_pixel():
     np.testing.assert_allclose([float(c.x[0]), float(c.y[0])], [11 + 1 / 3, 8.0])
 
 
-@pytest.mark.parametrize("image, guesses, size", [
-    (np.zeros((3, 10, 10)), np.zeros((1, 2)), 3),
-    (np.zeros((10, 10)), np.zeros((1, 3)), 3),
-    (np.zeros((10, 10)), np.zeros((1, 2)), 4),
-    (np.zeros((10, 10)), np.zeros((1, 2)), 11),
-])
+@pytest.mark.parametrize(
+    "image, guesses, size",
+    [
+        (np.zeros((3, 10, 10)), np.zeros((1, 2)), 3),
+        (np.zeros((10, 10)), np.zeros((1, 3)), 3),
+        (np.zeros((10, 10)), np.zeros((1, 2)), 4),
+        (np.zeros((10, 10)), np.zeros((1, 2)), 11),
+    ],
+)
 def test_window_bad_input_raises(image, guesses, size):
     with pytest.raises(ValueError):
         window_centroid(image, guesses, size=size)
@@ -276,16 +317,30 @@ def test_window_bad_input_raises(image, guesses, size):
 def numpy_fisher_xx(n, sigma, x0, y0, b, k=12, h=1e-6):
     """F_xx = Σ (∂μ/∂x0)² / μ with a central finite difference (independent of the code's
     analytic derivative)."""
+
     def mu(x):
-        return n * np.outer(pixel_gaussian(2 * k + 1, y0 + k, sigma),
-                            pixel_gaussian(2 * k + 1, x + k, sigma)) + b
+        return (
+            n
+            * np.outer(
+                pixel_gaussian(2 * k + 1, y0 + k, sigma), pixel_gaussian(2 * k + 1, x + k, sigma)
+            )
+            + b
+        )
+
     d = (mu(x0 + h) - mu(x0 - h)) / (2 * h)
     m = mu(x0)
     return np.sum(d[m > 0] ** 2 / m[m > 0])
 
 
-@pytest.mark.parametrize("sigma, x0, y0, b", [(0.4065, 0.0, 0.0, 0.0), (0.4065, 0.37, -0.2, 5.0),
-                                               (1.0, 0.5, 0.5, 20.0), (2.5, -0.1, 0.3, 1.0)])
+@pytest.mark.parametrize(
+    "sigma, x0, y0, b",
+    [
+        (0.4065, 0.0, 0.0, 0.0),
+        (0.4065, 0.37, -0.2, 5.0),
+        (1.0, 0.5, 0.5, 20.0),
+        (2.5, -0.1, 0.3, 1.0),
+    ],
+)
 def test_fisher_matches_finite_differences(sigma, x0, y0, b):
     f = np.asarray(pixelated_centroid_fisher(1e4, sigma, x0, y0, b, half_width=12))
     # finite differences with h = 1e-6 on O(1e4) values: ~1e-7 relative
@@ -299,8 +354,9 @@ def test_crb_limits():
     # 4e-6 (σ = 1) and 2e-8 (σ = 2) relative
     for sigma, rtol in ((1.0, 1e-5), (2.0, 1e-7), (3.0, 1e-8)):
         sx, sy = pixelated_centroid_crb(1e4, sigma, 0.21, -0.33)
-        np.testing.assert_allclose([float(sx), float(sy)], np.sqrt(sigma**2 + 1 / 12) / 100,
-                                   rtol=rtol)
+        np.testing.assert_allclose(
+            [float(sx), float(sy)], np.sqrt(sigma**2 + 1 / 12) / 100, rtol=rtol
+        )
     # scaling: ∝ 1/√N without background
     a = float(pixelated_centroid_crb(1e3, 0.5)[0])
     b = float(pixelated_centroid_crb(1e5, 0.5)[0])
@@ -364,8 +420,10 @@ def test_3x3_window_on_the_thesis_psf_is_bias_limited_for_bright_stars():
     assert 1.5 < ratio < 3.5
     x0 = np.linspace(-0.5, 0.5, 201)
     k = np.arange(-1, 2)
-    p = 0.5 * (erf((k + 0.5 - x0[:, None]) / (np.sqrt(2) * 0.4065))
-               - erf((k - 0.5 - x0[:, None]) / (np.sqrt(2) * 0.4065)))
+    p = 0.5 * (
+        erf((k + 0.5 - x0[:, None]) / (np.sqrt(2) * 0.4065))
+        - erf((k - 0.5 - x0[:, None]) / (np.sqrt(2) * 0.4065))
+    )
     bias = (p * k).sum(axis=1) / p.sum(axis=1) - x0  # separable: x bias of the 3-pixel rows
     predicted = np.sqrt(np.mean(bias**2) + np.mean(crb**2))
     np.testing.assert_allclose(rms(err), predicted, rtol=0.15)

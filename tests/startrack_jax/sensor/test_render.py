@@ -17,6 +17,7 @@ from scipy import integrate
 from scipy.special import ndtr
 
 from startrack_jax.sensor import camera as cm
+from startrack_jax.sensor import fixed_pattern as fp
 from startrack_jax.sensor import rendering as rd
 
 
@@ -43,8 +44,9 @@ def test_stamp_equals_separable_ndtr_product(cam):
     for k in range(2):
         fx = _axis_fractions(int(c0[k]), x[k], 0.4065, 0.7, cam.stamp)
         fy = _axis_fractions(int(r0[k]), y[k], 0.4065, 0.7, cam.stamp)
-        np.testing.assert_allclose(np.asarray(stamps[0, k]), n_e[k] * np.outer(fy, fx),
-                                   rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(
+            np.asarray(stamps[0, k]), n_e[k] * np.outer(fy, fx), rtol=1e-12, atol=1e-9
+        )
         assert int(c0[k]) == round(x[k]) - cam.stamp // 2
 
 
@@ -52,8 +54,9 @@ def test_pixel_values_match_double_integral(cam):
     """erf differences vs scipy dblquad of the 2-D Gaussian over the active square."""
     x0, y0, s = 20.37, 15.81, 0.4065
     h = math.sqrt(0.7) / 2
-    img = np.asarray(rd.expected_image_pixels(cam, jnp.array([x0]), jnp.array([y0]),
-                                              jnp.array([[1.0]])))[0]
+    img = np.asarray(
+        rd.expected_image_pixels(cam, jnp.array([x0]), jnp.array([y0]), jnp.array([[1.0]]))
+    )[0]
 
     def psf(yy, xx):
         return math.exp(-((xx - x0) ** 2 + (yy - y0) ** 2) / (2 * s * s)) / (2 * math.pi * s * s)
@@ -83,8 +86,7 @@ def test_flux_conservation_fill_factor(cam):
     fraction) up to the aliasing ripple ~exp(−2π²σ²) ≈ 3e-9; the stamp (±7σ) holds all but
     ~1e-12 of the light. So the sum is N · fill to 1e-7."""
     c = _replace(cam, psf_sigma_px=jnp.array([1.0]), stamp=15)
-    stamps, _, _ = rd.star_stamps(c, jnp.array([31.37]), jnp.array([20.61]),
-                                  jnp.array([[1e5]]))
+    stamps, _, _ = rd.star_stamps(c, jnp.array([31.37]), jnp.array([20.61]), jnp.array([[1e5]]))
     assert float(jnp.sum(stamps)) == pytest.approx(1e5 * 0.70, rel=1e-7)
 
 
@@ -109,8 +111,9 @@ def test_centroid_of_noiseless_image(cam):
     at symmetric positions (pixel centre, pixel edge), and → x for a well-sampled PSF."""
 
     def com(c, x, y):
-        img = np.asarray(rd.expected_image_pixels(c, jnp.array([x]), jnp.array([y]),
-                                                  jnp.array([[1.0]])))[0]
+        img = np.asarray(
+            rd.expected_image_pixels(c, jnp.array([x]), jnp.array([y]), jnp.array([[1.0]]))
+        )[0]
         yy, xx = np.mgrid[: c.ny, : c.nx]
         return (img * xx).sum() / img.sum(), (img * yy).sum() / img.sum()
 
@@ -150,9 +153,16 @@ def test_electrons_v0_matches_hand_calculation(cam):
 
 
 def _quiet(c, **kw):
-    base = dict(read_noise_e=0.0, pixel_fpn_e=0.0, column_fpn_e=0.0, prnu=0.0,
-                dark_log_sigma=0.0, pixel_nonlinearity=0.0, full_well_e=1e9,
-                adc_nonlinearity_adu=0.0)
+    base = dict(
+        read_noise_e=0.0,
+        pixel_fpn_e=0.0,
+        column_fpn_e=0.0,
+        prnu=0.0,
+        dark_log_sigma=0.0,
+        pixel_nonlinearity=0.0,
+        full_well_e=1e9,
+        adc_nonlinearity_adu=0.0,
+    )
     base.update(kw)
     return _replace(c, **base)
 
@@ -168,7 +178,7 @@ def test_dark_shot_noise_statistics(cam):
     standard errors: mean sqrt(λ/N) ≈ 0.21 e⁻, variance λ·sqrt(2/N) ≈ 9.9 e⁻² (λ ≈ 1097):
     5 standard errors."""
     c = _quiet(cam)
-    e = _electrons(c, cm.ideal_state(c))
+    e = _electrons(c, fp.ideal_state(c))
     lam, n = 3135.0 * 0.35, e.size
     assert e.mean() == pytest.approx(lam, abs=5 * math.sqrt(lam / n))
     assert e.var(ddof=1) == pytest.approx(lam, abs=5 * lam * math.sqrt(2 / n))
@@ -177,7 +187,7 @@ def test_dark_shot_noise_statistics(cam):
 def test_read_noise_statistics(cam):
     """No dark: electrons ~ N(0, σ_r²); variance standard error σ²·sqrt(2/N) (5 of them)."""
     c = _quiet(cam, dark_current_e_s=0.0, read_noise_e=50.0)
-    e = _electrons(c, cm.ideal_state(c))
+    e = _electrons(c, fp.ideal_state(c))
     n = e.size
     assert e.mean() == pytest.approx(0.0, abs=5 * 50 / math.sqrt(n))
     assert e.std(ddof=1) ** 2 == pytest.approx(2500.0, abs=5 * 2500 * math.sqrt(2 / n))
@@ -188,7 +198,7 @@ def test_shot_noise_of_signal_with_prnu(cam):
     the frame mean is S·mean(a). 8 frames per pixel: the pooled variance over 3072 pixels has
     relative standard error sqrt(2/(7·3072)) ≈ 0.9 %: tolerance 5 %."""
     c = _quiet(cam, dark_current_e_s=0.0, prnu=0.0134)
-    state = cm.sensor_state(c, jax.random.PRNGKey(4))
+    state = fp.sensor_state(c, jax.random.PRNGKey(4))
     s = 2.0e4
     e = _electrons(c, state, signal=jnp.full((1, c.ny, c.nx), s))
     g = np.asarray(state.gain)
@@ -202,7 +212,7 @@ def test_fixed_pattern_statistics_and_sharing(cam):
     tolerance 6 %; 64 columns: 9 %, tolerance 40 %); log-normal dark has mean μ and
     σ(ln c) = s. Two frames of one state differ by temporal noise only."""
     c = _replace(cm.star1000_camera(nx=64, ny=48, column_fpn_e=240.0), dark_log_sigma=0.5)
-    st = cm.sensor_state(c, jax.random.PRNGKey(7))
+    st = fp.sensor_state(c, jax.random.PRNGKey(7))
     assert float(jnp.std(st.offset_e)) == pytest.approx(300.0, rel=0.06)
     assert float(jnp.std(st.column_e)) == pytest.approx(240.0, rel=0.4)
     assert float(jnp.std(st.gain)) == pytest.approx(0.0134, rel=0.06)
@@ -219,7 +229,7 @@ def test_fixed_pattern_statistics_and_sharing(cam):
 
 def test_adc_gain_quantisation_and_saturation(cam):
     c = _replace(cam, adc_nonlinearity_adu=0.0)
-    st = cm.ideal_state(c)
+    st = fp.ideal_state(c)
     epa = c.electrons_per_adu
     assert epa == pytest.approx(1 / (11.4e-6 * 1024 / 2.0))  # 171.33 e⁻/ADU
     e = jnp.array([0.0, 10 * epa, 100.4 * epa, 100.6 * epa, -1e6, 1e9])
@@ -228,18 +238,18 @@ def test_adc_gain_quantisation_and_saturation(cam):
     assert np.all(adu == np.round(adu))
     # full well: a huge signal clips at FW before the ADC (135 ke⁻ → 20.6 + 788.0 ADU)
     q = _quiet(c, full_well_e=135_000.0, dark_current_e_s=0.0)
-    big = rd.sample_electrons(q, cm.ideal_state(q), jnp.full((1, c.ny, c.nx), 1e7),
-                              jax.random.PRNGKey(0))
+    big = rd.sample_electrons(
+        q, fp.ideal_state(q), jnp.full((1, c.ny, c.nx), 1e7), jax.random.PRNGKey(0)
+    )
     assert float(jnp.max(big)) == 135_000.0
     assert float(jnp.max(rd.digitise(q, st, big))) == round(20.6 + 135_000 / epa)
 
 
 def test_adc_transfer_error_is_fixed_per_code(cam):
-    st = cm.sensor_state(cam, jax.random.PRNGKey(3))
+    st = fp.sensor_state(cam, jax.random.PRNGKey(3))
     e = (jnp.arange(50.0, 60.0) - cam.adc_bias_adu) * cam.electrons_per_adu
     adu = np.asarray(rd.digitise(cam, st, e))
-    want = np.clip(np.round(np.arange(50.0, 60.0) + np.asarray(st.adc_error_adu)[50:60]), 0,
-                   1023)
+    want = np.clip(np.round(np.arange(50.0, 60.0) + np.asarray(st.adc_error_adu)[50:60]), 0, 1023)
     np.testing.assert_array_equal(adu, want)
 
 
@@ -272,7 +282,7 @@ def test_render_vmap_over_attitudes_equals_loop(cam):
     field = rd.StarField.from_arrays(v, rng.uniform(1, 6, 12), n_max=16)
     atts = jnp.asarray(np.stack([_rotation(a, [1, 2, 0]) for a in (0.0, 0.01, 0.02)]))
     keys = jax.random.split(jax.random.PRNGKey(1), 3)
-    st = cm.sensor_state(cam, jax.random.PRNGKey(2))
+    st = fp.sensor_state(cam, jax.random.PRNGKey(2))
     batched, btruth = jax.vmap(lambda a, k: rd.render(cam, field, a, k, st))(atts, keys)
     for i in range(3):
         one, truth = rd.render(cam, field, atts[i], keys[i], st)
@@ -300,19 +310,28 @@ def test_multiband_foveon_planes():
     e = np.asarray(rd.star_electrons(c, jnp.array([3.0, 3.0]), jnp.array([20000.0, 3500.0])))
     assert e.shape == (3, 2)
     assert e[0, 0] / e[2, 0] > 2 * e[0, 1] / e[2, 1]
-    frame = rd.render_pixels(c, jnp.array([30.0]), jnp.array([20.0]), jnp.array([4.0]),
-                             jax.random.PRNGKey(0), cm.ideal_state(c),
-                             temperature=jnp.array([6000.0]))
+    frame = rd.render_pixels(
+        c,
+        jnp.array([30.0]),
+        jnp.array([20.0]),
+        jnp.array([4.0]),
+        jax.random.PRNGKey(0),
+        fp.ideal_state(c),
+        temperature=jnp.array([6000.0]),
+    )
     assert frame.adu.shape == (3, 48, 64)
 
 
-@pytest.mark.parametrize("kw, match", [
-    (dict(exposure_s=-0.35), "exposure_s"),
-    (dict(nx=5), "at least one stamp"),
-    (dict(stamp=6), "odd"),
-    (dict(fill_factor=1.3), "fill_factor"),
-    (dict(read_noise_e=-1.0), "read_noise_e"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(exposure_s=-0.35), "exposure_s"),
+        (dict(nx=5), "at least one stamp"),
+        (dict(stamp=6), "odd"),
+        (dict(fill_factor=1.3), "fill_factor"),
+        (dict(read_noise_e=-1.0), "read_noise_e"),
+    ],
+)
 def test_bad_camera_raises(kw, match):
     with pytest.raises(ValueError, match=match):
         cm.star1000_camera(**kw)
@@ -320,8 +339,9 @@ def test_bad_camera_raises(kw, match):
 
 def test_bad_inputs_raise(cam):
     with pytest.raises(ValueError, match="3 x 3"):
-        rd.render(cam, rd.StarField.from_arrays([[0.0, 0, 1]], [3.0]), jnp.eye(2),
-                  jax.random.PRNGKey(0))
+        rd.render(
+            cam, rd.StarField.from_arrays([[0.0, 0, 1]], [3.0]), jnp.eye(2), jax.random.PRNGKey(0)
+        )
     with pytest.raises(ValueError, match="unit vectors"):
         rd.StarField.from_arrays([[0.0, 0, 2]], [3.0])
     with pytest.raises(ValueError, match="n_max"):
@@ -330,7 +350,7 @@ def test_bad_inputs_raise(cam):
 
 def test_no_recompile_across_keys_and_attitudes(cam):
     field = rd.StarField.from_arrays([[0.0, 0.0, 1.0]], [3.0], n_max=4)
-    st = cm.ideal_state(cam)
+    st = fp.ideal_state(cam)
     f = eqx.debug.assert_max_traces(lambda a, k: rd.render(cam, field, a, k, st), max_traces=1)
     g = jax.jit(f)
     for i in range(3):

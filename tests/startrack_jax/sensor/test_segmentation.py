@@ -49,9 +49,15 @@ def test_shapes_that_stress_connectivity():
     s[1, 1:20] = s[1:20, 19] = s[19, 1:20] = s[3:20, 1] = s[3, 1:17] = s[3:17, 17] = True
     s[17, 3:18] = s[5:18, 3] = s[5, 3:15] = True
     diag = np.eye(15, dtype=bool) | np.eye(15, k=3, dtype=bool)[::-1]
-    cases = [s, diag, np.ones((1, 40), bool), np.ones((40, 1), bool),
-             np.random.default_rng(0).random((1, 50)) < 0.5, np.ones((9, 7), bool),
-             np.zeros((9, 7), bool)]
+    cases = [
+        s,
+        diag,
+        np.ones((1, 40), bool),
+        np.ones((40, 1), bool),
+        np.random.default_rng(0).random((1, 50)) < 0.5,
+        np.ones((9, 7), bool),
+        np.zeros((9, 7), bool),
+    ]
     for m in cases:
         np.testing.assert_array_equal(np.asarray(label_components(m).labels), scipy_oracle(m))
 
@@ -61,8 +67,7 @@ def test_star_frames_match_scipy():
     for _ in range(3):
         f = star_frame(rng, shape=(200, 230), n_stars=40, n_hot=20, noise=3.0)
         mask = f.image > 100 + 4 * 3.0
-        np.testing.assert_array_equal(np.asarray(label_components(mask).labels),
-                                      scipy_oracle(mask))
+        np.testing.assert_array_equal(np.asarray(label_components(mask).labels), scipy_oracle(mask))
 
 
 def test_batch_equals_single_frames():
@@ -74,8 +79,8 @@ def test_batch_equals_single_frames():
 
 def test_capacity_overflow_is_flagged_not_silent():
     mask = np.zeros((10, 10), bool)
-    mask[2, 2:8] = True      # 6 pixels, one component
-    mask[7, 1:4] = True      # 3 more
+    mask[2, 2:8] = True  # 6 pixels, one component
+    mask[7, 1:4] = True  # 3 more
     full = label_components(mask, max_pixels=9)
     assert not bool(full.overflow)
     np.testing.assert_array_equal(np.asarray(full.labels), scipy_oracle(mask))
@@ -87,15 +92,25 @@ def test_capacity_overflow_is_flagged_not_silent():
     assert (np.asarray(short.labels) >= 0).sum() == 7
 
 
-@pytest.mark.parametrize("bad", [np.zeros(5, bool), np.zeros((2, 3, 4, 5), bool),
-                                 np.zeros((0, 4), bool)])
+@pytest.mark.parametrize(
+    "bad", [np.zeros(5, bool), np.zeros((2, 3, 4, 5), bool), np.zeros((0, 4), bool)]
+)
 def test_bad_masks_raise(bad):
     with pytest.raises(ValueError):
         label_components(bad)
 
 
-@pytest.mark.parametrize("n, density, size", [(1000, 0.01, 64), (1000, 0.5, 600), (1000, 0.5, 100),
-                                              (77, 1.0, 80), (77, 0.0, 5), (4096, 0.2, 4096)])
+@pytest.mark.parametrize(
+    "n, density, size",
+    [
+        (1000, 0.01, 64),
+        (1000, 0.5, 600),
+        (1000, 0.5, 100),
+        (77, 1.0, 80),
+        (77, 0.0, 5),
+        (4096, 0.2, 4096),
+    ],
+)
 def test_compact_indices_equals_flatnonzero(n, density, size):
     flags = np.random.default_rng(n + size).random(n) < density
     idx, total = compact_indices(flags, size)

@@ -29,7 +29,8 @@ def test_magnitude_limit_for_an_exact_power_law():
 def test_diagonal():
     # a 4:3 frame of 11.4°: corners at atan(tan(5.7°)·1.25) from the centre
     assert diagonal_deg(11.4, 0.75) == pytest.approx(
-        2 * math.degrees(math.atan(math.tan(math.radians(5.7)) * 1.25)))
+        2 * math.degrees(math.atan(math.tan(math.radians(5.7)) * 1.25))
+    )
 
 
 def test_pairs_and_neighbours_brute_force(fov_databases):
@@ -37,8 +38,9 @@ def test_pairs_and_neighbours_brute_force(fov_databases):
     rng = np.random.default_rng(0)
     for star in rng.choice(len(db.vectors), 20, replace=False):
         theta = np.arccos(np.clip(db.vectors @ db.vectors[star], -1, 1))
-        want = np.flatnonzero((theta >= math.radians(db.min_sep_deg))
-                              & (theta <= math.radians(db.max_sep_deg)))
+        want = np.flatnonzero(
+            (theta >= math.radians(db.min_sep_deg)) & (theta <= math.radians(db.max_sep_deg))
+        )
         want = want[want != star]
         got, got_theta = db.neighbours(star)
         assert sorted(got.tolist()) == sorted(want.tolist())

@@ -11,11 +11,13 @@ from startrack_jax.starid.false_match import (
 )
 
 
-@pytest.mark.parametrize("k,n,p", [(1, 10, 0.01), (5, 20, 0.1), (12, 30, 2e-4), (0, 5, 0.3),
-                                   (6, 5, 0.3), (40, 60, 1e-3)])
+@pytest.mark.parametrize(
+    "k,n,p", [(1, 10, 0.01), (5, 20, 0.1), (12, 30, 2e-4), (0, 5, 0.3), (6, 5, 0.3), (40, 60, 1e-3)]
+)
 def test_binomial_tail_against_scipy(k, n, p):
-    assert float(binomial_tail(k, n, p)) == pytest.approx(stats.binom.sf(k - 1, n, p),
-                                                          rel=1e-9, abs=1e-300)
+    assert float(binomial_tail(k, n, p)) == pytest.approx(
+        stats.binom.sf(k - 1, n, p), rel=1e-9, abs=1e-300
+    )
 
 
 def test_chance_probability_matches_random_points():

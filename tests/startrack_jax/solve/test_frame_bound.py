@@ -18,8 +18,9 @@ def _synthetic(gain=5.0, sky_e=400.0, sigma=0.9, seed=0):
     xy = rng.uniform(20, [w - 20, h - 20], (25, 2))
     e = np.full((h, w), sky_e)
     for x, y in xy:
-        e += 3e4 / (2 * np.pi * sigma**2) * np.exp(-((xx - x) ** 2 + (yy - y) ** 2)
-                                                   / (2 * sigma**2))
+        e += (
+            3e4 / (2 * np.pi * sigma**2) * np.exp(-((xx - x) ** 2 + (yy - y) ** 2) / (2 * sigma**2))
+        )
     return gain * rng.poisson(e).astype(float), xy
 
 

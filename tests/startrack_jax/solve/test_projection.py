@@ -24,18 +24,22 @@ def test_pinhole_closed_form():
     f = 512 / math.tan(math.radians(5.7))
     xy = np.array([[0.0, 0.0], [1023.0, 767.0], [511.5, 383.5]])
     t = np.stack([(xy[:, 0] - 511.5) / f, (xy[:, 1] - 383.5) / f, np.ones(3)], 1)
-    np.testing.assert_allclose(pixel_to_vector(g, xy), t / np.linalg.norm(t, axis=1)[:, None],
-                               atol=1e-15)
+    np.testing.assert_allclose(
+        pixel_to_vector(g, xy), t / np.linalg.norm(t, axis=1)[:, None], atol=1e-15
+    )
     assert float(g.fov_deg) == pytest.approx(11.4, abs=1e-12)
 
 
 def test_distortion_direction():
     # k1 > 0: a measured position maps to a larger ideal radius (barrel distortion removed)
     g0, g1 = CameraGeometry(100, 100, 50.0), CameraGeometry(100, 100, 50.0, k1=0.1)
-    v0, v1 = pixel_to_vector(g0, jnp.array([90.0, 49.5])), pixel_to_vector(g1,
-                                                                            jnp.array([90.0, 49.5]))
-    assert float(v1[0] / v1[2]) == pytest.approx(float(v0[0] / v0[2]) * (1 + 0.1 * (40.5
-                                                                                  / 50) ** 2))
+    v0, v1 = (
+        pixel_to_vector(g0, jnp.array([90.0, 49.5])),
+        pixel_to_vector(g1, jnp.array([90.0, 49.5])),
+    )
+    assert float(v1[0] / v1[2]) == pytest.approx(
+        float(v0[0] / v0[2]) * (1 + 0.1 * (40.5 / 50) ** 2)
+    )
 
 
 def test_differentiable_in_focal_length_and_distortion():

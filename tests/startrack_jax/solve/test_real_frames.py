@@ -23,8 +23,11 @@ from .conftest import DATA, EPOCH, REFERENCE
 
 def _check_against_reference(sol, ref):
     assert sol.status == "solved"
-    centre = SkyCoord(sol.ra_deg, sol.dec_deg, unit="deg").separation(
-        SkyCoord(ref["RA"], ref["Dec"], unit="deg")).deg
+    centre = (
+        SkyCoord(sol.ra_deg, sol.dec_deg, unit="deg")
+        .separation(SkyCoord(ref["RA"], ref["Dec"], unit="deg"))
+        .deg
+    )
     assert centre < 0.01
     assert abs(sol.fov_deg / ref["FOV"] - 1) < 0.002
     assert sol.rmse_arcsec <= 10.0
@@ -45,8 +48,9 @@ def test_solved_with_fov_hint(name, frames, fov_databases):
 @pytest.mark.parametrize("name", sorted(REFERENCE))
 def test_solved_with_fov_range(name, frames, range_databases):
     frame = frames[name]
-    _check_against_reference(solve_image(frame.pixels, range_databases,
-                                         saturation=frame.saturation), REFERENCE[name])
+    _check_against_reference(
+        solve_image(frame.pixels, range_databases, saturation=frame.saturation), REFERENCE[name]
+    )
 
 
 def test_extraction_finds_the_reference_stars(frames):
@@ -95,8 +99,7 @@ def test_mirrored_frame_is_reported_not_solved(name, frames, fov_databases):
 def test_shuffled_stars_and_noise_not_solved(name, frames, fov_databases):
     rng = np.random.default_rng(7)
     stars = extract_real_stars(frames[name].pixels, frames[name].saturation)
-    shuffled = replace(stars, x=rng.uniform(0, 1023, len(stars)),
-                       y=rng.uniform(0, 767, len(stars)))
+    shuffled = replace(stars, x=rng.uniform(0, 1023, len(stars)), y=rng.uniform(0, 767, len(stars)))
     assert solve_stars(shuffled, 1024, 768, fov_databases).status == "not_solved"
     noise = rng.normal(3000.0, 150.0, (768, 1024))
     assert solve_image(noise, fov_databases).status == "not_solved"
@@ -107,31 +110,64 @@ def test_wrong_fov_not_solved(frames, cache):
 
     name = HOSTILE[0]
     dbs = solver_databases((768, 1024), fov_deg=11.4 * 1.3, epoch=EPOCH, cache_dir=cache)
-    assert solve_image(frames[name].pixels, dbs, saturation=frames[name].saturation
-                       ).status == "not_solved"
+    assert (
+        solve_image(frames[name].pixels, dbs, saturation=frames[name].saturation).status
+        == "not_solved"
+    )
 
 
 def test_flat_frames_not_solved(fov_databases):
     assert solve_image(np.zeros((768, 1024)), fov_databases).status == "not_solved"
-    assert solve_image(np.full((768, 1024), 65535.0), fov_databases,
-                       saturation=65535.0).status == "not_solved"
+    assert (
+        solve_image(np.full((768, 1024), 65535.0), fov_databases, saturation=65535.0).status
+        == "not_solved"
+    )
 
 
 def test_cli_json_lines(cache, capsys):
     name = str(DATA / sorted(REFERENCE)[0])
-    rc = main(["solve", name, str(DATA / "README.md"), "--fov", "11.4", "--json", "--epoch",
-               str(EPOCH), "--cache", str(cache)])
+    rc = main(
+        [
+            "solve",
+            name,
+            str(DATA / "README.md"),
+            "--fov",
+            "11.4",
+            "--json",
+            "--epoch",
+            str(EPOCH),
+            "--cache",
+            str(cache),
+        ]
+    )
     out = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert rc == 2  # one file could not be read
-    keys = {"file", "status", "ra_deg", "dec_deg", "roll_deg", "fov_deg", "n_matches",
-            "false_match_probability", "rmse_arcsec", "time_s"}
+    keys = {
+        "file",
+        "status",
+        "ra_deg",
+        "dec_deg",
+        "roll_deg",
+        "fov_deg",
+        "n_matches",
+        "false_match_probability",
+        "rmse_arcsec",
+        "time_s",
+    }
     assert [set(o) for o in out] == [keys, keys]
     assert out[0]["status"] == "solved" and out[1]["status"] == "not_solved"
     assert math.isfinite(out[0]["ra_deg"]) and out[1]["ra_deg"] is None
 
 
-@pytest.mark.parametrize("argv", [["--fov", "0"], ["--fov", "200"], ["--fov-range", "20", "10"],
-                                  ["--fov", "10", "--threshold", "-1"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--fov", "0"],
+        ["--fov", "200"],
+        ["--fov-range", "20", "10"],
+        ["--fov", "10", "--threshold", "-1"],
+    ],
+)
 def test_cli_bad_arguments(argv, capsys):
     assert main(["solve", "x.png", *argv]) == 2
     err = capsys.readouterr().err
@@ -145,8 +181,9 @@ def test_rough_fov_hint_solves(hint, frames, cache):
 
     name = sorted(REFERENCE)[4]
     dbs = solver_databases((768, 1024), fov_deg=hint, epoch=EPOCH, cache_dir=cache)
-    _check_against_reference(solve_image(frames[name].pixels, dbs,
-                                         saturation=frames[name].saturation), REFERENCE[name])
+    _check_against_reference(
+        solve_image(frames[name].pixels, dbs, saturation=frames[name].saturation), REFERENCE[name]
+    )
 
 
 def test_thesis_extractor_is_an_option(frames, fov_databases):
