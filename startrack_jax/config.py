@@ -93,6 +93,8 @@ def _expected(path: Path, quantity: str, entry: Any) -> Expected:
         "binomial",
         "thesis_n",
         "note",
+        "sigma",
+        "thesis_sigma",
     }
     _check(not bad, f"{where} has unknown keys {sorted(bad)}")
     value = _finite(entry["value"], f"{where} value")
@@ -107,7 +109,7 @@ def _expected(path: Path, quantity: str, entry: Any) -> Expected:
     need = "agree takes no reason" if status == "agree" else f"{status} needs a reason"
     _check((status == "agree") == (not reason), f"{where}: {need} (status = {text!r})")
     strings = {}
-    for key in ("why", "binomial", "note"):
+    for key in ("why", "binomial", "note", "sigma"):
         strings[key] = entry.get(key, "")
         _check(isinstance(strings[key], str), f"{where} {key} must be a string")
     flags = {}
@@ -123,27 +125,24 @@ def _expected(path: Path, quantity: str, entry: Any) -> Expected:
         _check(tol >= 0, f"{where} tol must be >= 0, got {tol!r}")
         _check(not strings["binomial"], f"{where}: tol and binomial exclude each other")
         _check(bool(strings["why"]), f"{where}: a tol needs its one-line justification, why = ...")
+    elif strings["sigma"]:
+        _check(not strings["binomial"], f"{where}: sigma and binomial exclude each other")
+        _check(not (flags["rel"] or strings["why"]), f"{where}: rel and why belong to a tol")
     else:
         _check(
             not (flags["rel"] or flags["log"] or strings["why"]),
             f"{where}: rel, log and why belong to a tol",
         )
-    thesis_n = entry.get("thesis_n", 0)
-    _check(
-        _is_number(thesis_n) and math.isfinite(thesis_n) and thesis_n >= 0,
-        f"{where} thesis_n must be a number >= 0, got {thesis_n!r}",
-    )
-    _check(
-        bool(strings["binomial"]) or "thesis_n" not in entry,
-        f"{where}: thesis_n belongs to binomial",
-    )
+    _check(not (tol is not None and strings["sigma"]), f"{where}: tol and sigma exclude each other")
+    thesis_sigma = _thesis_number(entry, "thesis_sigma", "sigma", strings, where)
+    thesis_n = _thesis_number(entry, "thesis_n", "binomial", strings, where)
     _check(
         not strings["binomial"] or 0 <= value <= 1,
         f"{where}: a binomial value is a rate in [0, 1], got {value!r}",
     )
     _check(
-        status != "agree" or tol is not None or bool(strings["binomial"]),
-        f"{where}: status agree needs a tolerance (tol + why, or binomial)",
+        status != "agree" or tol is not None or bool(strings["binomial"] or strings["sigma"]),
+        f"{where}: status agree needs a tolerance (tol + why, binomial or sigma)",
     )
     return Expected(
         quantity,
@@ -155,9 +154,22 @@ def _expected(path: Path, quantity: str, entry: Any) -> Expected:
         flags["log"],
         strings["why"],
         strings["binomial"],
-        float(thesis_n),
+        thesis_n,
         strings["note"],
+        strings["sigma"],
+        thesis_sigma,
     )
+
+
+def _thesis_number(entry: dict, key: str, owner: str, strings: dict, where: str) -> float:
+    """``entry[key]`` (default 0): a number >= 0, allowed only beside ``owner``."""
+    value = entry.get(key, 0)
+    _check(
+        _is_number(value) and math.isfinite(value) and value >= 0,
+        f"{where} {key} must be a number >= 0, got {value!r}",
+    )
+    _check(bool(strings[owner]) or key not in entry, f"{where}: {key} belongs to {owner}")
+    return float(value)
 
 
 def load_config(path: str | Path) -> ExperimentConfig:

@@ -22,6 +22,11 @@ Tolerances, one of:
     ``binomial = "<the run's quantity holding our number of trials>"`` and ``thesis_n`` (the
         thesis' trials; 0 when its value is exact, a design anchor or a theory): a Monte Carlo
         rate, compared by counting statistics (``binomial_z``); no hand-set width at all.
+    ``sigma = "<the run's quantity holding our 1σ>"`` and ``thesis_sigma`` (the thesis'
+        1σ, from its own counts), in decades with ``log = true``: z = difference / (σ_ours ⊕
+        σ_thesis), |z| ≤ ``Z_MAX`` (e.g. a ratio of two Poisson counts, whose σ the run
+        computes from its own events, so quick and full runs get the width their N allows; a
+        non-finite σ — no event yet — decides nothing).
 """
 
 from __future__ import annotations
@@ -92,16 +97,21 @@ class Expected:
     binomial: str = ""
     thesis_n: float = 0.0
     note: str = ""
+    sigma: str = ""
+    thesis_sigma: float = 0.0
 
     @property
     def has_tolerance(self) -> bool:
-        return self.tol is not None or bool(self.binomial)
+        return self.tol is not None or bool(self.binomial) or bool(self.sigma)
 
     def tolerance_text(self) -> str:
         """The tolerance in words, for the report."""
         if self.binomial:
             who = f"ours vs thesis N = {self.thesis_n:.3g}" if self.thesis_n else "thesis exact"
             return f"|z| ≤ {Z_MAX:g} (binomial, {who})"
+        if self.sigma:
+            scale = " in decades" if self.log else ""
+            return f"|z| ≤ {Z_MAX:g} (σ{scale}: ours ⊕ thesis {self.thesis_sigma:.3g})"
         if self.tol is None:
             return ""
         if self.log:
@@ -130,6 +140,13 @@ class Expected:
             z = binomial_z(ours, n, self.value, self.thesis_n)
             limit = zero_event_upper_limit(n) if round(ours * n) == 0 else None
             return Comparison(ours, abs(z) <= Z_MAX, z, n, limit)
+        if self.sigma:
+            sd = quantities.get(self.sigma)
+            if sd is None or not math.isfinite(sd) or sd <= 0 or (self.log and ours <= 0):
+                return Comparison(ours, None)  # e.g. no event yet: nothing to decide
+            diff = math.log10(ours / self.value) if self.log else ours - self.value
+            z = diff / math.hypot(sd, self.thesis_sigma)
+            return Comparison(ours, abs(z) <= Z_MAX, z)
         if self.tol is None:
             return Comparison(ours, None)
         return Comparison(ours, self.within_tol(ours))

@@ -62,6 +62,8 @@ def summary_line(records: list[dict[str, Any]]) -> str:
         f"{len(records)} experiments: {c['agrees']} agree, {c['differs']} differ (stated "
         f"reasons), {c['not reproduced']} not reproduced, {c['fails']} fail"
     )
+    if c["undecided"]:
+        line += f", {c['undecided']} undecided (no event yet: a statistical test needs more N)"
     if c["not computed"]:
         line += f", {c['not computed']} not computed (unknown quantity)"
     bare = sum(not rec["rows"] for rec in records)
@@ -77,6 +79,7 @@ def experiment_status(record: dict[str, Any]) -> str:
         ("fails", "FAIL"),
         ("not computed", "not computed"),
         ("agrees", "agree"),
+        ("undecided", "undecided"),
         ("differs", "differ"),
         ("not reproduced", "not reproduced"),
     ]

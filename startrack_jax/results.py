@@ -93,18 +93,22 @@ def comparison_rows(config: ExperimentConfig, result: RunResult) -> list[dict[st
 
 #: Row statuses: an ``agree`` entry ``agrees`` or ``fails`` (out of tolerance, or not a
 #: finite number); ``differs`` and ``not reproduced`` repeat the entry's stated status.
-ROW_STATUSES = ("agrees", "fails", "differs", "not reproduced", "not computed")
+ROW_STATUSES = ("agrees", "fails", "undecided", "differs", "not reproduced", "not computed")
 
 
 def row_status(e: Expected, within: bool | None, computed: bool) -> str:
     """The status of one ``[expected]`` row (``ROW_STATUSES``); "not computed" is a quantity
-    the run did not produce although the entry claims it (a typo, reported as an error)."""
+    the run did not produce although the entry claims it (a typo, reported as an error);
+    "undecided" an ``agree`` entry the run cannot test (ours or its σ not finite: e.g. a quick
+    run with no event yet, or no swept value qualifying), which is reported, not failed."""
     if e.status == "not reproduced":
         return "not reproduced"
     if not computed:
         return "not computed"
     if e.status == "differs":
         return "differs"
+    if within is None:
+        return "undecided"
     return "agrees" if within else "fails"
 
 

@@ -236,6 +236,11 @@ def run_feature_reductions(p: FeatureReductions, seed: int) -> RunResult:
                 factor = a / b if b > 0 else math.inf
                 row[f"reduction {key}"] = factor
                 q[f"reduction of rate {label}: {prev['table']} -> {name}"] = factor
+                # Poisson σ of the ratio's log10 from our own event counts (inf: no event yet)
+                k_a, k_b = prev[key], row[key]
+                q[f"reduction of rate {label}: {prev['table']} -> {name}, 1-sigma [decades]"] = (
+                    math.sqrt(1 / k_a + 1 / k_b) / math.log(10) if k_a and k_b else math.inf
+                )
         rows.append(row)
         prev = row
     fig, ax = plt.subplots(figsize=(8, 4))

@@ -69,6 +69,21 @@ def _write(tmp_path: Path, text: str) -> Path:
             "rel = true, log = true }\n",
             "exclude",
         ),
+        (
+            HEAD + '[expected]\nq = { value = 1.0, status = "agree", sigma = "s", tol = 0.1, '
+            'why = "w" }\n',
+            "tol and sigma exclude",
+        ),
+        (
+            HEAD + '[expected]\nq = { value = 1.0, status = "agree", tol = 0.1, why = "w", '
+            "thesis_sigma = 0.1 }\n",
+            "thesis_sigma belongs to sigma",
+        ),
+        (
+            HEAD + '[expected]\nq = { value = 1.0, status = "agree", sigma = "s", '
+            "thesis_sigma = -1.0 }\n",
+            "thesis_sigma must be a number >= 0",
+        ),
         (HEAD + "seed = 1.9\n", "seed must be an integer"),
         (HEAD + "seed = true\n", "seed must be an integer"),
         (HEAD + "seed = -1\n", "seed must be an integer"),

@@ -45,15 +45,22 @@ def test_experiment_runs_quick(path, tmp_path, capsys):
     # tolerance, is flagged (the run is reused, not repeated)
     result = RunResult(payload["quantities"])
     for e in config.expected:
-        if e.status != "agree":
+        if e.status != "agree" or rows[e.quantity]["status"] == "undecided":
             continue
-        moved = dataclasses.replace(config, expected=(_perturbed(e, rows[e.quantity]),))
+        moved = dataclasses.replace(
+            config, expected=(_perturbed(e, rows[e.quantity], payload["quantities"]),)
+        )
         assert comparison_rows(moved, result)[0]["status"] == "fails", e.quantity
 
 
-def _perturbed(e, row):
+def _perturbed(e, row, quantities):
     """``e`` with its thesis value 10 tolerances away from ours."""
     ours = row["ours"]
+    if e.sigma:
+        width = math.hypot(quantities[e.sigma], e.thesis_sigma)
+        return dataclasses.replace(
+            e, value=ours * 10 ** (10 * width) if e.log else ours + 10 * width
+        )
     if e.binomial:
         n = row["n"]
         step = 10 * math.sqrt(max(ours * (1 - ours), 1 / n) / n)

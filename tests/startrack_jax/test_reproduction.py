@@ -168,3 +168,14 @@ def test_version_list_and_help(capsys):
         main(["run", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "CONFIG an experiment config file" in text and "startrack list" in text
+
+
+def test_sigma_tolerance_uses_the_runs_own_sigma():
+    """A ``sigma`` entry's width comes from the run: the same ratio agrees at a quick run's σ
+    and fails at a full run's; no event yet (σ inf) decides nothing."""
+    e = Expected("f", 2.0, "agree", sigma="f, 1-sigma", log=True, thesis_sigma=0.01)
+    wide = e.compare({"f": 1.5, "f, 1-sigma": 0.2})
+    narrow = e.compare({"f": 1.5, "f, 1-sigma": 0.02})
+    assert wide.within is True and narrow.within is False
+    assert narrow.z == pytest.approx(math.log10(0.75) / math.hypot(0.02, 0.01))
+    assert e.compare({"f": math.inf, "f, 1-sigma": math.inf}).within is None
