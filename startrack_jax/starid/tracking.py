@@ -143,7 +143,10 @@ def prepare_tracking(
 
 def _scalar(x):
     """A float64 numpy scalar array (a traced leaf under jit; cheap to read on the host)."""
-    return x if isinstance(x, jax.core.Tracer) else np.asarray(x, np.float64)
+    try:
+        return np.asarray(x, np.float64)
+    except jax.errors.TracerArrayConversionError:  # built inside a traced function
+        return x
 
 
 class TrackingConfig(eqx.Module):
@@ -170,7 +173,7 @@ class TrackingConfig(eqx.Module):
     def __check_init__(self) -> None:
         for name in ("centroid_sigma_arcsec", "k_sigma", "max_false_match"):
             value = getattr(self, name)
-            if isinstance(value, jax.core.Tracer):
+            if not isinstance(value, np.ndarray):  # traced: checked where it was made
                 continue
             if value.shape != () or not np.isfinite(value) or not value > 0:
                 raise ValueError(f"TrackingConfig.{name} must be a positive number, got {value}")

@@ -11,6 +11,8 @@ import numpy as np
 from startrack_jax import observe as ob
 from startrack_jax.catalog import load_hipparcos2
 
+from .compile_count import compiles
+
 
 def test_m_offset_sweep_compiles_the_simulator_once():
     hip = load_hipparcos2()
@@ -20,10 +22,10 @@ def test_m_offset_sweep_compiles_the_simulator_once():
     key = jax.random.PRNGKey(0)
     counts = []
     ob.simulate(index, base, key, 64)  # compiles
-    before = ob._simulate_batch._cached._cache_size()
+    before = compiles()
     for m_offset in np.linspace(-1.0, 0.0, 6):
         scenes, _ = ob.simulate(index, dataclasses.replace(base, m_offset=m_offset), key, 64)
         counts.append(int(np.asarray(scenes.mask).sum()))
-    assert ob._simulate_batch._cached._cache_size() == before
+    assert compiles() == before
     # and the parameter does act: fewer detections at a less sensitive m_offset
     assert counts[0] < counts[-1]

@@ -21,6 +21,7 @@ from startrack_jax.starid import PyramidConfig, Status, identify, prepare_databa
 from startrack_jax.starid import tracking as tr
 from startrack_jax.starid.false_match import binomial_tail
 
+from .compile_count import compiles
 from .tracking_oracle import track_scene
 
 SIGMA = 100.0  # [″] centroid noise taken by the tracker (the Table 5.9 model's, V <= 6)
@@ -194,10 +195,11 @@ def test_bad_input(setup):
 def test_sweep_compiles_once(setup):
     _, tdb = setup
     scenes, truth = _scenes(setup, 16, 6)
-    before = tr._track_batch._cache_size()
+    tr.track(tdb, scenes, truth.attitudes, 0.1, tr.TrackingConfig(SIGMA, k_sigma=2.0))
+    before = compiles()
     for k in np.linspace(3.0, 8.0, 6):
         tr.track(tdb, scenes, truth.attitudes, 0.1, tr.TrackingConfig(SIGMA, k_sigma=k))
-    assert tr._track_batch._cache_size() - before <= 1
+    assert compiles() == before
 
 
 def test_reacquire_runs_lost_in_space_on_the_failed_scenes(setup):
