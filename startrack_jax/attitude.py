@@ -97,6 +97,18 @@ def estimate_attitude(observed, reference, weights=None) -> np.ndarray:
     return u @ vt
 
 
+def rotation_matrix(phi: Float[Array, "3"]) -> Float[Array, "3 3"]:
+    """exp([φ]×), the rotation by the rotation vector φ [rad] (R p = p + φ × p + …), by
+    Rodrigues' formula (exact, smooth at φ = 0); JAX, differentiable."""
+    theta2 = jnp.sum(phi * phi)
+    theta = jnp.sqrt(theta2 + 1e-300)
+    small = theta2 < 1e-16
+    a = jnp.where(small, 1.0 - theta2 / 6, jnp.sin(theta) / theta)
+    b = jnp.where(small, 0.5 - theta2 / 24, (1 - jnp.cos(theta)) / (theta2 + 1e-300))
+    k = jnp.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
+    return jnp.eye(3) + a * k + b * (k @ k)
+
+
 def wahba_svd(
     observed: Float[Array, "n 3"], reference: Float[Array, "n 3"], weights: Float[Array, " n"]
 ) -> Float[Array, "3 3"]:

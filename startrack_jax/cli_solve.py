@@ -133,17 +133,9 @@ def run(args) -> int:
 
 def _print(args, name: str, solution) -> None:
     if solution is None:
-        keys = (
-            "ra_deg",
-            "dec_deg",
-            "roll_deg",
-            "fov_deg",
-            "n_matches",
-            "false_match_probability",
-            "rmse_arcsec",
-            "time_s",
-        )
-        line = {"file": name, "status": "not_solved", **dict.fromkeys(keys)}
+        from .solve.solution import SUMMARY_KEYS
+
+        line = {"file": name, "status": "not_solved", **dict.fromkeys(SUMMARY_KEYS)}
     else:
         line = solution.summary(name)
     if args.json:

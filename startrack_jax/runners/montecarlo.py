@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import matplotlib.pyplot as plt
 import numpy as np
 
-from startrack_jax.montecarlo import run_monte_carlo
+from startrack_jax.montecarlo import MonteCarloSetup, run_monte_carlo
 from startrack_jax.montecarlo_dask import client_for
 from startrack_jax.presets import thesis_setup
 from startrack_jax.starid import PyramidConfig, identify, identify_reference
@@ -75,6 +75,18 @@ class PyramidMonteCarlo:
         if not self.centroid_noise_scale > 0:
             raise ValueError(f"centroid_noise_scale must be > 0, not {self.centroid_noise_scale}")
 
+    def setup(self) -> MonteCarloSetup:
+        """``presets.thesis_setup`` with these parameters."""
+        return thesis_setup(
+            self.order,
+            self.pyramid(),
+            self.false_star_rate,
+            tolerance_arcsec=self.tolerance_arcsec,
+            curves=self.curves,
+            centroid_noise_scale=self.centroid_noise_scale,
+            identifier=IDENTIFIERS[self.identifier],
+        )
+
     def pyramid(self) -> PyramidConfig:
         cols = tuple(t if t > 0 else None for t in self.colour_tolerances)
         return PyramidConfig(
@@ -88,15 +100,7 @@ class PyramidMonteCarlo:
 
 
 def run_pyramid_monte_carlo(p: PyramidMonteCarlo, seed: int) -> RunResult:
-    setup = thesis_setup(
-        p.order,
-        p.pyramid(),
-        p.false_star_rate,
-        tolerance_arcsec=p.tolerance_arcsec,
-        curves=p.curves,
-        centroid_noise_scale=p.centroid_noise_scale,
-        identifier=IDENTIFIERS[p.identifier],
-    )
+    setup = p.setup()
     with client_for(p.scheduler or None, p.workers or None) as client:
         res = run_monte_carlo(
             setup,

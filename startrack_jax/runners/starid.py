@@ -203,22 +203,14 @@ class FeatureReductions:
 
 
 def run_feature_reductions(p: FeatureReductions, seed: int) -> RunResult:
-    from .montecarlo import IDENTIFIERS, PyramidMonteCarlo
+    from .montecarlo import PyramidMonteCarlo
 
     q, rows = {}, []
     prev = None
     for name in p.tables:
         cfg = load_config(Path(p.experiments_dir) / f"{name}.toml")
         mc = parse_params(PyramidMonteCarlo, cfg.params, name)
-        setup = thesis_setup(
-            mc.order,
-            mc.pyramid(),
-            mc.false_star_rate,
-            tolerance_arcsec=mc.tolerance_arcsec,
-            curves=mc.curves,
-            centroid_noise_scale=mc.centroid_noise_scale,
-            identifier=IDENTIFIERS[mc.identifier],
-        )
+        setup = mc.setup()
         out = (
             under(p.output_root, mc.checkpoint_dir, f"{name}: checkpoint_dir")
             if p.reuse_checkpoints and mc.checkpoint_dir

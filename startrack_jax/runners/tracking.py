@@ -25,9 +25,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from startrack_jax import observe as ob
+from startrack_jax.montecarlo import tally
 from startrack_jax.presets import thesis_setup
 from startrack_jax.results import RunResult
-from startrack_jax.scoring import score
+from startrack_jax.scoring import Score, score
 from startrack_jax.sequences import slew_sequences
 from startrack_jax.starid import PyramidConfig, Status, identify, prepare_database
 from startrack_jax.starid.tracking import TrackingConfig, prepare_tracking, reacquire, track
@@ -67,18 +68,18 @@ def _timed(f):
     return out, time.perf_counter() - t0
 
 
-def _tally(sc, extra=None) -> dict[str, int]:
-    """Scene and star counts of one ``scoring.Score`` (restricted to ``extra`` scenes)."""
-    keep = sc.scored if extra is None else sc.scored & extra
-    ident = keep & sc.identified
-    err_deg = np.degrees(np.where(ident, sc.error, 0.0))
+def _tally(sc: Score, extra=None) -> dict[str, int]:
+    """Scene and star counts (``montecarlo.tally``) of the scored frames of one
+    ``scoring.Score``, restricted to the ``extra`` frames."""
+    rows = slice(None) if extra is None else np.flatnonzero(extra)
+    c, _ = tally(Score(*(np.asarray(x)[rows] for x in sc)))
     return {
-        "frames": int(keep.sum()),
-        "identified": int(ident.sum()),
-        "gross": int(np.sum(ident & (err_deg > 1.0))),
-        "strict": int(np.sum(ident & sc.incorrect.any(axis=1))),
-        "stars_identified": int(np.sum(sc.got & keep[:, None])),
-        "stars_incorrect": int(np.sum(sc.incorrect & keep[:, None])),
+        "frames": c["scored"],
+        "identified": c["status_identified"],
+        "gross": c["error_gt_1deg"],
+        "strict": c["scenes_with_incorrect_star"],
+        "stars_identified": c["stars_identified"],
+        "stars_incorrect": c["stars_incorrect"],
     }
 
 

@@ -20,6 +20,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float
 
+from ..attitude import rotation_matrix
 from ..projection import CameraGeometry, pixel_to_vector
 
 ARCSEC = jnp.pi / (180 * 3600)
@@ -39,14 +40,8 @@ class Refined(eqx.Module):
 
 
 def rotation(phi: Float[Array, "3"]) -> Float[Array, "3 3"]:
-    """exp(−[φ]×) by Rodrigues' formula (exact, smooth at φ = 0)."""
-    theta2 = jnp.sum(phi * phi)
-    theta = jnp.sqrt(theta2 + 1e-300)
-    small = theta2 < 1e-16
-    a = jnp.where(small, 1.0 - theta2 / 6, jnp.sin(theta) / theta)
-    b = jnp.where(small, 0.5 - theta2 / 24, (1 - jnp.cos(theta)) / (theta2 + 1e-300))
-    k = jnp.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
-    return jnp.eye(3) - a * k + b * (k @ k)
+    """exp(−[φ]×) (``attitude.rotation_matrix`` of −φ)."""
+    return rotation_matrix(-phi)
 
 
 def _model(params, width, height, f0):

@@ -24,6 +24,19 @@ import numpy as np
 SOLVED, NOT_SOLVED, MIRROR_IMAGE = "solved", "not_solved", "mirror_image"
 
 
+# the fields of ``Solution.summary`` after file and status (the CLI's JSON line)
+SUMMARY_KEYS = (
+    "ra_deg",
+    "dec_deg",
+    "roll_deg",
+    "fov_deg",
+    "n_matches",
+    "false_match_probability",
+    "rmse_arcsec",
+    "time_s",
+)
+
+
 @dataclass(frozen=True)
 class Solution:
     """The outcome of solving one frame (module docstring for the conventions).
@@ -76,18 +89,8 @@ class Solution:
     def summary(self, file: str) -> dict:
         """The CLI's JSON line: file, status, ra_deg, dec_deg, roll_deg, fov_deg, n_matches,
         false_match_probability, rmse_arcsec, time_s (None where not solved)."""
-        keys = (
-            "ra_deg",
-            "dec_deg",
-            "roll_deg",
-            "fov_deg",
-            "n_matches",
-            "false_match_probability",
-            "rmse_arcsec",
-            "time_s",
-        )
         out = {"file": file, "status": self.status}
-        out.update({k: (getattr(self, k) if self.solved else None) for k in keys})
+        out.update({k: (getattr(self, k) if self.solved else None) for k in SUMMARY_KEYS})
         return out
 
     def to_dict(self) -> dict:

@@ -116,7 +116,6 @@ class SceneStars:
 def compact_scene(
     db: DeviceDatabase, config: PyramidConfig, v, m, c, mask
 ) -> tuple[SceneStars, Array]:
-    n_max = mask.shape[0]
     # non-finite entries count as masked (reference ``valid_entries``); every masked value is
     # replaced before any arithmetic, so that padding can never poison a sum (0 · NaN = NaN)
     mask = mask & jnp.all(jnp.isfinite(v), axis=-1)
@@ -126,12 +125,19 @@ def compact_scene(
     m = jnp.where(mask, m, 0.0)
     c = jnp.where(mask[:, None], c, 0.0)
     n = jnp.sum(mask, dtype=jnp.int32)
-    # compaction without a sort: valid entries keep their order, padding goes after them
-    slot = jnp.where(mask, jnp.cumsum(mask) - 1, n + jnp.cumsum(~mask) - 1)
-    order = jnp.zeros(n_max, jnp.int32).at[slot].set(jnp.arange(n_max, dtype=jnp.int32))
+    order = compaction_order(mask)
     min_sep = db.min_sep if config.min_sep_deg is None else math.radians(config.min_sep_deg)
     sc = SceneStars(v[order], m[order], c[order], n, min_sep, config.tolerance_arcsec * ARCSEC)
     return sc, order
+
+
+def compaction_order(mask: Array) -> Array:
+    """Entry order that puts the valid entries first, in their own order, the rest after them
+    (a compaction without a sort), ``(n_max,)`` int32."""
+    n_max = mask.shape[0]
+    n = jnp.sum(mask, dtype=jnp.int32)
+    slot = jnp.where(mask, jnp.cumsum(mask) - 1, n + jnp.cumsum(~mask) - 1)
+    return jnp.zeros(n_max, jnp.int32).at[slot].set(jnp.arange(n_max, dtype=jnp.int32))
 
 
 def filters(db: DeviceDatabase, config: PyramidConfig, sc: SceneStars, o, star):

@@ -55,12 +55,14 @@ from jax import lax
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 from scipy.spatial import cKDTree
 
+from ..attitude import rotation_matrix
 from ..sky_cells import cell_of, cube_cells
 from .config import ARCSEC, PyramidConfig, Status
 from .device_database import DeviceDatabase
 from .false_match import false_match_probability
 from .pairs import PairDatabase
 from .pyramid import identify
+from .pyramid_steps import compaction_order
 
 
 class TrackingDatabase(eqx.Module):
@@ -240,7 +242,7 @@ def _refined(tdb: TrackingDatabase, b, ids, attitude, steps: int):
         h = jnp.sum(w) * jnp.eye(3) - jnp.einsum("n,ni,nj->ij", w, p, p)
         g = jnp.einsum("n,ni->i", w, jnp.cross(p, b))
         phi = _solve3(h, g)
-        return _rotation(phi) @ a
+        return rotation_matrix(phi) @ a
 
     fitted = attitude
     for _ in range(steps):
@@ -255,17 +257,6 @@ def _solve3(h, g):
     return adj @ g / det
 
 
-def _rotation(phi):
-    """Rodrigues: the rotation matrix of rotation vector φ [rad] (R p = p + φ × p + …)."""
-    theta = jnp.sqrt(jnp.sum(phi * phi))
-    k = jnp.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
-    small = theta < 1e-8
-    t = jnp.where(small, 1.0, theta)
-    s = jnp.where(small, 1.0 - theta**2 / 6, jnp.sin(t) / t)
-    c = jnp.where(small, 0.5 - theta**2 / 24, (1 - jnp.cos(t)) / t**2)
-    return jnp.eye(3) + s * k + c * (k @ k)
-
-
 def _track_scene(tdb: TrackingDatabase, config: TrackingConfig, v, m, mask, prior, error):
     """One scene → (ids (n_max,), status, attitude (3, 3), false-match probability, k)."""
     n_max = mask.shape[0]
@@ -273,10 +264,7 @@ def _track_scene(tdb: TrackingDatabase, config: TrackingConfig, v, m, mask, prio
     if config.magnitude_tolerance is not None:
         valid &= jnp.isfinite(m)
     # the first ``max_stars`` valid entries, in list order (``compact_scene``'s compaction)
-    n_valid = jnp.sum(valid, dtype=jnp.int32)
-    slot = jnp.where(valid, jnp.cumsum(valid) - 1, n_valid + jnp.cumsum(~valid) - 1)
-    order = jnp.zeros(n_max, jnp.int32).at[slot].set(jnp.arange(n_max, dtype=jnp.int32))
-    use = order[: min(config.max_stars, n_max)]
+    use = compaction_order(valid)[: min(config.max_stars, n_max)]
     valid = valid[use]
     b = jnp.where(valid[:, None], v[use], 0.0)
     m = jnp.where(valid, m[use], 0.0)
