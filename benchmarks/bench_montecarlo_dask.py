@@ -1,5 +1,6 @@
-"""Monte Carlo scaling: one process against Dask with 1 and 2 local workers, same seeded
-scenes (Table 5.9 configuration), identical totals checked.
+"""Monte Carlo scaling: one process (on all cores, and pinned to one core) against Dask with 1
+and 2 local workers (each pinned to its own core), same seeded scenes (Table 5.9
+configuration), identical totals checked.
 
     python benchmarks/bench_montecarlo_dask.py [--scenes 40000]
 """
@@ -9,12 +10,25 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+
+def _one_process(scenes: int, chunk: int) -> tuple[float, dict]:
+    from startrack_jax import montecarlo as mc
+    from startrack_jax.presets import thesis_setup
+    from startrack_jax.starid import PyramidConfig
+
+    setup = thesis_setup("magnitude", PyramidConfig.v03())
+    mc.run_monte_carlo(setup, chunk, seed=1, chunk=chunk, progress=False)  # compile
+    t0 = time.perf_counter()
+    one = mc.run_monte_carlo(setup, scenes, seed=5, chunk=chunk, progress=False)
+    return scenes / (time.perf_counter() - t0), one.counts
 
 
 def main() -> None:
@@ -26,12 +40,28 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--scenes", type=int, default=40_000)
     ap.add_argument("--chunk", type=int, default=2000)
+    ap.add_argument("--pinned-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.pinned_child:  # the pinned single process, run as a child (pinning precedes jax)
+        from startrack_jax.cores import pin_to_one_core
+
+        pin_to_one_core()
+        rate, counts = _one_process(args.scenes, args.chunk)
+        print(json.dumps({"rate": rate, "counts": {str(k): v for k, v in counts.items()}}))
+        return
+    child = subprocess.run(
+        [sys.executable, __file__, "--pinned-child", "--scenes", str(args.scenes)]
+        + ["--chunk", str(args.chunk)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    pinned = json.loads(child.stdout.strip().splitlines()[-1])
     setup = thesis_setup("magnitude", PyramidConfig.v03())
-    mc.run_monte_carlo(setup, args.chunk, seed=1, chunk=args.chunk, progress=False)  # compile
-    t0 = time.perf_counter()
-    one = mc.run_monte_carlo(setup, args.scenes, seed=5, chunk=args.chunk, progress=False)
-    rows = {"one process": args.scenes / (time.perf_counter() - t0)}
+    rate, counts = _one_process(args.scenes, args.chunk)
+    if pinned["counts"] != {str(k): v for k, v in counts.items()}:
+        raise SystemExit("totals differ between the pinned and the unpinned process")
+    rows = {"one process": rate, "one process, 1 core": pinned["rate"]}
     for workers in (1, 2):
         with client_for(workers=workers) as client:
             mc.run_monte_carlo(
@@ -42,7 +72,7 @@ def main() -> None:
                 setup, args.scenes, seed=5, chunk=args.chunk, progress=False, client=client
             )
             rows[f"dask, {workers} worker(s)"] = args.scenes / (time.perf_counter() - t0)
-            if res.counts != one.counts:
+            if res.counts != counts:
                 raise SystemExit(f"totals differ with {workers} workers")
     load = os.getloadavg()[0]
     print(

@@ -5,7 +5,7 @@ outcomes against the CPU on a fixed seed.
     python benchmarks/device_check.py --quick    # a small version (CI runs it on the CPU)
 
 Prints simulated scenes/s (``observe.simulate``), identifications/s (``starid.identify`` in
-the default device's layout: vmapped scenes on an accelerator, ``lax.map`` + threads on the
+the default device's layout: vmapped scenes on an accelerator, ``lax.map`` on the
 CPU), rendered frames/s (``sensor.render``, STAR-1000, 1024²) and Fisher stars/s
 (``bound.catalog_bound`` on Hipparcos-2), each after a warm-up call (compile excluded), and
 checks that the default device's identifications equal the CPU layout's on the CPU device,
@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT))
 
 from startrack_jax import observe as ob  # noqa: E402
 from startrack_jax.presets import thesis_setup  # noqa: E402
-from startrack_jax.starid import PyramidConfig, identify  # noqa: E402
+from startrack_jax.starid import PyramidConfig, identify, prepare_database  # noqa: E402
 from startrack_jax.starid import pyramid as pyr  # noqa: E402
 
 
@@ -67,17 +67,18 @@ def main() -> int:
     _, dt = _timed(sim, n_sim)
     out["scenes_per_s"] = n_sim / dt
     scenes, _ = ob.simulate(setup.index, setup.observation, key, n_id)
-    res, dt = _timed(lambda: identify(setup.database, scenes, cfg).status)
+    db = prepare_database(setup.database, cfg.tolerance_arcsec)
+    res, dt = _timed(lambda: identify(db, scenes, cfg).status)
     out["identifications_per_s"] = n_id / dt
     out["seconds_for_identifications"] = dt
 
     # equal outcomes: the default device's layout against the CPU layout on the CPU
     part = jax.tree.map(lambda x: x[:n_check], scenes)
-    here = pyr.as_numpy(identify(setup.database, part, cfg))
+    here = pyr.as_numpy(identify(db, part, cfg))
     with jax.default_device(jax.devices("cpu")[0]):
-        cpu = pyr.as_numpy(identify(setup.database, part, cfg, vectorise=False))
+        cpu = pyr.as_numpy(identify(db, part, cfg, vectorise=False))
         if device.platform == "cpu":  # on the CPU check the accelerator layout instead
-            here = pyr.as_numpy(identify(setup.database, part, cfg, vectorise=True))
+            here = pyr.as_numpy(identify(db, part, cfg, vectorise=True))
     same = all(np.array_equal(here[k], cpu[k]) for k in ("ids", "status", "n_kernels"))
     out["outcomes_equal_cpu"] = bool(same)
 

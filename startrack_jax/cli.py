@@ -26,6 +26,7 @@ from pathlib import Path
 
 from . import cli_solve, report
 from .config import load_config, parse_params
+from .cores import pin_to_one_core
 from .errors import UsageError
 from .files import writable_dir
 from .results import (
@@ -294,6 +295,8 @@ def main(argv: list[str] | None = None) -> int:
             return cli_solve.run(args)
         if args.command == "list":
             return _list(args)
+        if args.command in ("run", "reproduce") and not getattr(args, "workers", None):
+            pin_to_one_core()  # one process per core (cores module docstring)
         if args.command == "run":
             done = run_experiment(args.config, args.quick, args.out, args.scheduler, args.workers)
             failed = any(r["status"] == "fails" for r in done["rows"])

@@ -59,6 +59,7 @@ from .montecarlo_dask import chunk_results
 from .scoring import Score, score
 from .scoring import identification_rows as identification_rows  # re-exported
 from .starid.config import PyramidConfig, Status
+from .starid.device_database import DeviceDatabase, prepare_database
 from .starid.pairs import PairDatabase
 from .starid.pyramid import identify
 
@@ -124,6 +125,9 @@ class MonteCarloSetup:
             and attitudes ``(B, 3, 3)`` (default the batched JAX Pyramid, ``starid.identify``;
             ``starid.identify_reference`` gives the same outcomes, ~20× slower).
         label: free text stored in the manifest.
+        identifier_database: what ``identifier`` is given — ``database`` prepared once
+            (``prepare_database``) for ``starid.identify``, ``database`` itself for any
+            other identifier. Set on construction, not an argument.
     """
 
     index: ob.SkyIndex
@@ -135,6 +139,9 @@ class MonteCarloSetup:
     exact_error: bool = False
     identifier: Callable[..., Any] = field(default=identify, compare=False)
     label: str = ""
+    identifier_database: PairDatabase | DeviceDatabase = field(
+        init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         if self.block < 1:
@@ -142,6 +149,10 @@ class MonteCarloSetup:
         ids = np.asarray(self.index.ids)
         if len(self.id_map) <= max(int(ids.max()), 0):
             raise ValueError("id_map must cover every observation-catalogue row of the index")
+        prepared = self.database
+        if self.identifier is identify:
+            prepared = prepare_database(self.database, self.pyramid.tolerance_arcsec)
+        object.__setattr__(self, "identifier_database", prepared)
 
     def fingerprint(self, seed: int) -> str:
         """Hash of everything that determines the counts (seed included)."""
@@ -249,7 +260,7 @@ def run_chunk(
 ) -> tuple[dict[str, int], np.ndarray]:
     """Simulate, identify and score scenes ``start … stop − 1``."""
     scenes, truth = simulate_range(setup, key, start, stop)
-    res = setup.identifier(setup.database, scenes, setup.pyramid)
+    res = setup.identifier(setup.identifier_database, scenes, setup.pyramid)
     return tally(score(scenes, truth, res, setup.id_map, setup.exact_error))
 
 

@@ -11,7 +11,8 @@ scenes depend only on the seed and their indices (``fold_in``), never on where t
 
 ``client_for(scheduler, workers)`` opens a client on a running scheduler's address (a real
 cluster: dask-jobqueue, dask-kubernetes, ``dask scheduler`` + ``dask worker``) or on a local
-cluster of ``workers`` single-threaded worker processes.
+cluster of ``workers`` single-threaded worker processes, worker *i* pinned to core *i*
+(``cores.pin_to_one_core``: XLA's CPU runtime measured 2× faster per process on one core).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
+from .cores import pin_to_one_core
 from .errors import UsageError
 
 
@@ -77,6 +79,8 @@ def client_for(scheduler: str | None = None, workers: int | None = None):
         ) as cluster,
         Client(cluster) as client,
     ):
+        for i, address in enumerate(sorted(client.scheduler_info()["workers"])):
+            client.run(pin_to_one_core, i, workers=[address])
         yield client
 
 

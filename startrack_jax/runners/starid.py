@@ -25,6 +25,7 @@ from startrack_jax.starid import (
     build_database,
     identify,
     identify_reference,
+    prepare_database,
 )
 from startrack_jax.starid.config import ARCSEC
 from startrack_jax.starid.kernels import expected_time_to_discovery, worst_case_failure_count_sum
@@ -120,12 +121,13 @@ def run_kvector_size_timing(p: KvectorSizeTiming, seed: int) -> RunResult:
     first = None
     for r in p.ratios:
         db = build_database(ident, base.fov_deg, min_sep_deg=base.min_sep_deg, size_ratio=r)
-        out = identify(db, scenes, setup.pyramid)  # compiles (the k-vector length is a shape)
+        ddb = prepare_database(db, setup.pyramid.tolerance_arcsec)
+        out = identify(ddb, scenes, setup.pyramid)  # compiles (the k-vector length is a shape)
         status = np.asarray(out.status)
         first = status if first is None else first
         if not np.array_equal(status, first):
             raise AssertionError(f"k-vector ratio {r} changed the outcomes")  # it must not
-        t_jax = _best_time(lambda db=db: identify(db, scenes, setup.pyramid).status, p.repeat)
+        t_jax = _best_time(lambda d=ddb: identify(d, scenes, setup.pyramid).status, p.repeat)
         us = t_jax / p.n_scenes * 1e6
         t_ref = math.nan
         if p.reference_scenes:
@@ -139,7 +141,7 @@ def run_kvector_size_timing(p: KvectorSizeTiming, seed: int) -> RunResult:
         )
     ratios = [row["ratio"] for row in rows]
     fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(ratios, [row["batched_us"] for row in rows], "o-", label="batched JAX (2 threads)")
+    ax.plot(ratios, [row["batched_us"] for row in rows], "o-", label="batched JAX (one stream)")
     if p.reference_scenes:
         ax.plot(ratios, [row["reference_us"] for row in rows], "s-", label="numpy reference")
     ax.set(
@@ -293,6 +295,7 @@ def run_identification_accuracy(p: IdentificationAccuracy, seed: int) -> RunResu
         setup.observation, m_offset=0.0, n_brightest=p.n_brightest, curves=curves
     )
     db, id_map = setup.database, setup.id_map
+    prepared = setup.identifier_database  # prepared once (montecarlo.MonteCarloSetup)
     key = jax.random.PRNGKey(seed)
     tot = dict.fromkeys(
         (
@@ -315,7 +318,7 @@ def run_identification_accuracy(p: IdentificationAccuracy, seed: int) -> RunResu
     for start in range(0, p.n_scenes, p.chunk):
         n = min(p.chunk, p.n_scenes - start)
         scenes, truth = ob.simulate(setup.index, obs, key, n, start=start)
-        res = identify(db, scenes, cfg)
+        res = identify(prepared, scenes, cfg)
         sc = score(scenes, truth, res, id_map)
         ids, true_id, wrong = np.asarray(res.ids, np.int64), sc.true_ids, sc.incorrect
         near = np.zeros_like(wrong)

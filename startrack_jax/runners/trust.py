@@ -86,7 +86,7 @@ def _mirrored(scenes: ob.Scenes) -> ob.Scenes:
 
 def _chunk_outcomes(setup, cfg, scenes, truth):
     """(P of each identified scene or inf, gross wrong, strict wrong, identified)."""
-    res = identify(setup.database, scenes, cfg)
+    res = identify(setup.identifier_database, scenes, cfg)  # prepared once
     status = np.asarray(res.status)
     ok = status == Status.IDENTIFIED
     p = np.where(ok, np.asarray(res.false_match), np.inf)

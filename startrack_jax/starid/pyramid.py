@@ -9,7 +9,9 @@ keeps the op count per scene small and the arrays dense):
 * **Scenes** run through ``lax.map``, so each scene's kernel loop stops at its own first
   confirmed kernel: a scene that exhausts thousands of kernels does not make the others wait
   (vmapping scenes was measured slower on CPU: every while loop then runs to the batch's
-  longest). ``identify`` runs ``threads`` parts of the batch concurrently (one per core).
+  longest). ``identify`` runs one stream of scenes in the calling thread and starts no
+  threads: a CPU's cores are used by one process per core (``startrack_jax.cores``, the Dask
+  Monte Carlo's local workers), which on XLA's CPU runtime measured faster than threads.
 * **Kernels** come from the PS/EPS nested loops (Figs 5.8–5.9) advanced as a small counter
   state, in exactly ``kernel_sequence`` order: no table of C(n, 3) kernels is stored.
 * **Triangles** are streamed, never stored. The catalogue pairs of the side with the smallest
@@ -33,9 +35,6 @@ is not computed, never silently truncated).
 """
 
 from __future__ import annotations
-
-import weakref
-from concurrent.futures import ThreadPoolExecutor
 
 import equinox as eqx
 import jax
@@ -190,20 +189,6 @@ def _identify_batch(
     return Identification(*out)
 
 
-_PREPARED: dict[tuple[int, float, int | None], tuple[weakref.ref, DeviceDatabase]] = {}
-
-
-def _prepared(database: PairDatabase, tolerance: float, capacity: int | None) -> DeviceDatabase:
-    key = (id(database), float(tolerance), capacity)
-    hit = _PREPARED.get(key)
-    if hit is not None and hit[0]() is database:
-        return hit[1]
-    dd = prepare_database(database, tolerance, capacity)
-    _PREPARED[key] = (weakref.ref(database), dd)
-    weakref.finalize(database, _PREPARED.pop, key, None)
-    return dd
-
-
 def identify(
     database: PairDatabase | DeviceDatabase,
     scenes,
@@ -211,15 +196,15 @@ def identify(
     *,
     capacity: int | None = None,
     chunk: int = 64,
-    threads: int = 2,
     vectorise: bool | None = None,
 ) -> Identification:
     """Identify a batch of scenes with the batched Pyramid (module docstring; the rules are
     ``reference.py``'s).
 
     Args:
-        database: ``build_database(...)`` (prepared and cached on first use) or the result
-            of ``prepare_database`` (its tolerance must be the config's).
+        database: the result of ``prepare_database`` (its tolerance must be the config's),
+            or a ``build_database(...)`` result, prepared anew on every call (≈ 0.15 s for
+            Hipparcos-2 at 20°: prepare once for repeated calls; nothing is cached).
         scenes: ``observe.Scenes`` or anything with vectors ``(B, n, 3)`` (tracker frame),
             magnitudes ``(B, n)``, colours ``(B, n, k)`` and mask ``(B, n)``. An entry with a
             non-finite vector (or magnitude, under the magnitude filter) counts as masked, and
@@ -227,12 +212,8 @@ def identify(
         config: the switches (``PyramidConfig``).
         capacity: band capacity (module docstring); default: never overflows.
         chunk: catalogue pairs per triangle-stream step.
-        threads: the batch is cut into this many equal parts (the last padded with empty
-            scenes), run concurrently from host threads — XLA's CPU runtime runs one program
-            on one core, so this is how a CPU's cores are used. Every scene is computed by
-            the same compiled per-scene loop, so results do not depend on the batch.
         vectorise: vmap the scenes (every while loop then runs to the batch's longest: the
-            accelerator layout) instead of ``lax.map`` + host threads (the CPU layout, where
+            accelerator layout) instead of ``lax.map`` (the CPU layout, where
             vmapped scenes measured 2–10× slower); default: vmap unless the default backend
             is the CPU. Outcomes are identical either way (tested).
 
@@ -241,7 +222,7 @@ def identify(
             prepared database sized for another tolerance.
     """
     if isinstance(database, PairDatabase):
-        db = _prepared(database, config.tolerance_arcsec, capacity)
+        db = prepare_database(database, config.tolerance_arcsec, capacity)
     else:
         db = database
         if db.tolerance != config.tolerance_arcsec:
@@ -266,8 +247,8 @@ def identify(
             f"{len(tols)} colour tolerances for {c.shape[-1]} observed and "
             f"{k_db} catalogue colour columns"
         )
-    if chunk < 1 or threads < 1:
-        raise ValueError("chunk and threads must be >= 1")
+    if chunk < 1:
+        raise ValueError("chunk must be >= 1")
     b = mask.shape[0]
     if b == 0:
         n = mask.shape[1]
@@ -281,8 +262,8 @@ def identify(
         )
     if vectorise is None:
         vectorise = jax.default_backend() != "cpu"
-    common = (db, config, int(chunk), int(threads), bool(vectorise))
-    out = _identify_parts(*common, v, m, c, mask)
+    common = (db, config, int(chunk))
+    out = _identify_batch(*common, v, m, c, mask, bool(vectorise))
     if not config.mirror_test:
         return out
     # mirror test (reference module docstring): the failed scenes again with x negated; the
@@ -292,8 +273,8 @@ def identify(
         & (out.status != Status.TOO_FEW_STARS)
         & (out.status != Status.OVERFLOW)
     )
-    flipped = _identify_parts(
-        *common, v * jnp.array([-1.0, 1.0, 1.0]), m, c, mask & failed[:, None]
+    flipped = _identify_batch(
+        *common, v * jnp.array([-1.0, 1.0, 1.0]), m, c, mask & failed[:, None], bool(vectorise)
     )
     mirror = failed & (flipped.status == Status.IDENTIFIED)
     return Identification(
@@ -304,40 +285,6 @@ def identify(
         out.kernels,
         jnp.where(mirror, flipped.false_match, out.false_match),
     )
-
-
-def _identify_parts(
-    db: DeviceDatabase,
-    config: PyramidConfig,
-    chunk: int,
-    threads: int,
-    vectorise: bool,
-    v,
-    m,
-    c,
-    mask,
-) -> Identification:
-    """One pass of the batched identifier, the batch cut into ``threads`` parts (one part
-    when vectorised)."""
-    b = mask.shape[0]
-    parts = 1 if vectorise else max(1, min(int(threads), b))
-    if parts == 1:
-        return _identify_batch(db, config, int(chunk), v, m, c, mask, vectorise)
-    per = -(-b // parts)
-    pad = per * parts - b
-
-    def padded(x, fill):
-        return jnp.concatenate([x, jnp.full((pad,) + x.shape[1:], fill, x.dtype)]) if pad else x
-
-    xs = (padded(v, 0.0), padded(m, 0.0), padded(c, jnp.nan), padded(mask, False))
-
-    def run(s: int) -> Identification:
-        part = tuple(x[s * per : (s + 1) * per] for x in xs)
-        return jax.block_until_ready(_identify_batch(db, config, int(chunk), *part))
-
-    with ThreadPoolExecutor(parts) as pool:
-        outs = list(pool.map(run, range(parts)))
-    return jax.tree.map(lambda *ys: jnp.concatenate(ys)[:b], *outs)
 
 
 def as_numpy(result: Identification) -> dict[str, np.ndarray]:

@@ -313,12 +313,12 @@ def test_same_outcome_whatever_the_batch(magnitude_setup):
     setup = magnitude_setup
     scenes, _ = _scenes(setup, 900, 25)
     cfg = setup.pyramid
-    full = pyr.as_numpy(identify(setup.database, scenes, cfg, threads=3))
-    head = jax.tree.map(lambda x: x[:317], scenes)
-    for threads in (1, 2):
-        part = pyr.as_numpy(identify(setup.database, head, cfg, threads=threads))
+    full = pyr.as_numpy(identify(setup.database, scenes, cfg))
+    for size in (317, 1):
+        head = jax.tree.map(lambda x, size=size: x[:size], scenes)
+        part = pyr.as_numpy(identify(setup.database, head, cfg))
         for key, value in part.items():
-            np.testing.assert_array_equal(value, full[key][:317], err_msg=key)
+            np.testing.assert_array_equal(value, full[key][:size], err_msg=key)
 
 
 def test_public_api():
