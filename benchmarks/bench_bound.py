@@ -29,6 +29,7 @@ import time
 import tracemalloc
 from pathlib import Path
 
+import _report
 import jax
 import numpy as np
 
@@ -76,7 +77,7 @@ def _jax_fisher(r, temperature, dilution):
     return bound.attitude_fisher(r, bound.centroid_fisher(temperature, dilution, 1.0, 1.0))
 
 
-def bench_in_memory(n_stars: int, seed: int) -> None:
+def bench_in_memory(n_stars: int, seed: int) -> dict:
     print(f"(a) in-memory accumulation: {n_stars:.3g} stars in chunks of {CHUNK:.0e}")
     sizes = [min(CHUNK, n_stars - s) for s in range(0, n_stars, CHUNK)]
     rng = np.random.default_rng(seed)
@@ -120,6 +121,14 @@ def bench_in_memory(n_stars: int, seed: int) -> None:
         f"    sum over bins vs jax sum: max rel. difference {rel:.1e}; "
         f"{acc.counts.sum()} stars binned, {acc.counts_cut.sum()} with iota >= 1"
     )
+    return {
+        "stars": n_stars,
+        "stars_per_s": {
+            "FisherAccumulator.add_stars": rate,
+            "jax jit, one 3x3 sum": n_stars / t_jax,
+        },
+        "max_relative_difference": float(rel),
+    }
 
 
 # ---------------------------------------------------------------------------------------------
@@ -186,7 +195,7 @@ def _chunk_sizes(n: int, chunk: int) -> set[int]:
     return {min(n, chunk)} | ({n % chunk} if n > chunk and n % chunk else set())
 
 
-def bench_streaming(rows: int, chunk_rows: int, seed: int, workdir: Path) -> None:
+def bench_streaming(rows: int, chunk_rows: int, seed: int, workdir: Path) -> dict:
     small_rows = max(rows // 10, 1)
     print(
         f"(b) 2MASS stream: iter_2mass(chunk_rows={chunk_rows:.3g}) -> bound.accumulate, "
@@ -206,6 +215,7 @@ def bench_streaming(rows: int, chunk_rows: int, seed: int, workdir: Path) -> Non
         f"    warm-up (JAX compile + one chunk per shape): {warm:.1f} s (excluded); "
         f"ru_maxrss now {_maxrss_mb():.0f} MB"
     )
+    out = {"rows_per_s_under_tracemalloc": {}, "tracemalloc_peak_mb": {}}
     for path, n in ((small, small_rows), (big, rows)):
         before = _maxrss_mb()
         tracemalloc.start()
@@ -216,6 +226,8 @@ def bench_streaming(rows: int, chunk_rows: int, seed: int, workdir: Path) -> Non
         tracemalloc.stop()
         after = _maxrss_mb()
         assert acc.counts.sum() == n, (acc.counts.sum(), n)
+        out["rows_per_s_under_tracemalloc"][str(n)] = n / dt
+        out["tracemalloc_peak_mb"][str(n)] = peak
         print(
             f"    {n:9.3g} rows: {dt:7.1f} s {n / dt:9.3g} rows/s (under tracemalloc); "
             f"tracemalloc peak {peak:6.1f} MB; ru_maxrss {before:.0f} -> {after:.0f} MB "
@@ -234,6 +246,9 @@ def bench_streaming(rows: int, chunk_rows: int, seed: int, workdir: Path) -> Non
         f"rows/s; of which iter_2mass alone {parse:.1f} s ({small_rows / parse:.3g} rows/s), "
         f"star_parameters + add_stars {total - parse:.1f} s"
     )
+    out["rows_per_s"] = small_rows / total
+    out["iter_2mass_rows_per_s"] = small_rows / parse
+    return out
 
 
 def main() -> None:
@@ -263,8 +278,9 @@ def main() -> None:
     print(f"jax {jax.__version__} on {jax.devices()[0].platform}; numpy {np.__version__}")
     with tempfile.TemporaryDirectory(prefix="bench_bound_") as tmp:
         chunk = args.chunk_rows or max(min(100_000, args.rows // 10), 1)
-        bench_streaming(args.rows, chunk, args.seed, Path(tmp))
-    bench_in_memory(args.stars, args.seed)
+        streaming = bench_streaming(args.rows, chunk, args.seed, Path(tmp))
+    in_memory = bench_in_memory(args.stars, args.seed)
+    _report.write("bench_bound", {"in_memory": in_memory, "2mass_stream": streaming})
 
 
 if __name__ == "__main__":

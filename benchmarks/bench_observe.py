@@ -17,6 +17,7 @@ import os
 import resource
 import time
 
+import _report
 import jax
 import numpy as np
 
@@ -84,6 +85,20 @@ def main() -> None:
         f"observe: {n_total} scenes in {t_run:.2f} s = {n_total / t_run:,.0f} scenes/s "
         f"(chunk {chunk}); mean detections/scene {n_det / n_total:.4f}; truncated "
         f"{n_trunc / n_total:.2e}; peak RSS {peak_rss_mib():.0f} MiB"
+    )
+    print("baseline: jax's own random/sort kernels in the simulator: bench_xla_cpu.py")
+    _report.write(
+        "bench_observe",
+        {
+            "scenes": n_total,
+            "chunk": chunk,
+            "scenes_per_s": n_total / t_run,
+            "compile_s": t_compile,
+            "index_build_s": t_index,
+            "mean_detections_per_scene": n_det / n_total,
+            "truncated_fraction": n_trunc / n_total,
+            "peak_rss_mib": peak_rss_mib(),
+        },
     )
 
 

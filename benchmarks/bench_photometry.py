@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import time
 
+import _report
 import jax
 import numpy as np
 
@@ -133,6 +134,19 @@ def main() -> None:
     print(
         f"target: ≤ 0.1 s per 1e5 temperatures at ≤ 1e-5 mag -> "
         f"{t_run * 1e5 / args.n:.3f} s, {np.max(np.abs(m_jax[:k] - ref)):.1e} mag"
+    )
+    _report.write(
+        "bench_photometry",
+        {
+            "temperatures": args.n,
+            "bands": list(BANDS),
+            "seconds": {"jax": t_run, "numpy": t_np, "speclite (scaled)": t_sl},
+            "first_call_s": first,
+            "max_abs_error_mag_vs_0.1A": {
+                label: float(np.max(np.abs(m - ref)))
+                for label, m in (("jax", m_jax[:k]), ("numpy", m_np[:k]), ("speclite", m_sl[:k]))
+            },
+        },
     )
 
 

@@ -22,6 +22,7 @@ import os
 import platform
 import time
 
+import _report
 import jax
 import numpy as np
 
@@ -59,6 +60,7 @@ def main() -> None:
     db, cfg = setup.database, setup.pyramid
     prepared = prepare_database(db, cfg.tolerance_arcsec)  # once, outside the timings
     print(f"database: {db.n_stars} stars, {db.n_pairs} pairs; config {cfg}")
+    rows = {}
     for label, obs in (
         ("all detected stars (Table 5.9)", setup.observation),
         ("10 brightest", dataclasses.replace(setup.observation, n_brightest=10)),
@@ -93,10 +95,21 @@ def main() -> None:
             f"  mean kernels tried {out['n_kernels'].mean():.3f}; identified "
             f"{np.mean(out['status'] == 0):.4f}"
         )
+        rows[label] = {
+            "scenes": args.scenes,
+            "us_per_identification": {
+                "jax, one stream": t1 * per,
+                "numpy reference": t_ref * 1e6 / args.reference,
+            },
+            "first_call_s": compile_1,
+            "outcomes_identical": bool(same),
+            "identified_fraction": float(np.mean(out["status"] == 0)),
+        }
     print(
         "\nthesis ≈ 255 µs (C++, i7-4500U); open-source C++ Pyramid ≈ 150 µs (one core, "
         "10 brightest): context figures, not measured here"
     )
+    _report.write(f"bench_pyramid_cores_{args.cores}", {"cores": args.cores, "rows": rows})
 
 
 if __name__ == "__main__":

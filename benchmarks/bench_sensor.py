@@ -29,6 +29,7 @@ import argparse
 import os
 import time
 
+import _report
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -225,6 +226,25 @@ def main() -> None:
     print(
         f"render+process  jax fused {fps(t_fused)}   jax separate {fps(t_render + t_proc)}"
         f"   numpy {fps(tn_render + tn_proc)}"
+    )
+    _report.write(
+        "bench_sensor",
+        {
+            "frame": [cam.nx, cam.ny],
+            "stars_per_frame": args.stars,
+            "frames": n_frames,
+            "numpy_equals_jax": bool(same),
+            "ms_per_frame": {
+                "render, jax": 1e3 * t_render,
+                "render, numpy": 1e3 * tn_render,
+                "process, jax": 1e3 * t_proc,
+                "process, numpy": 1e3 * tn_proc,
+                f"process, jax vmap batch {batch}": 1e3 * t_proc_b,
+                "render+process, jax fused": 1e3 * t_fused,
+                "render+process, numpy": 1e3 * (tn_render + tn_proc),
+            },
+            "compile_s": {"render": c_render, "process": c_proc, "fused": c_fused},
+        },
     )
 
 

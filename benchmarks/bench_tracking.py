@@ -1,7 +1,9 @@
 """Benchmark: tracking (``starid.track``) beside lost in space (``starid.identify``) on the same
 frames and the same batch, and one-scene calls of each (per-call latency).
 
-    python benchmarks/bench_tracking.py [--scenes 20000] [--calls 300]
+    python benchmarks/bench_tracking.py [--scenes 20000] [--calls 300] [--cores all]
+
+Pinned to one core first unless ``--cores all`` (``startrack_jax.cores``).
 
 Frames: the Table 5.9 observation model (all detected stars, magnitude order); the tracker's
 prior is the true attitude turned by 0.1° about a random axis, its bound 0.2° (one frame of a
@@ -26,6 +28,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from startrack_jax import observe as ob
+from startrack_jax.cores import pin_to_one_core
 from startrack_jax.files import atomic_write
 from startrack_jax.presets import thesis_setup
 from startrack_jax.starid import PyramidConfig, Status, identify, prepare_database
@@ -57,11 +60,15 @@ def main() -> None:
     ap.add_argument("--calls", type=int, default=300, help="one-scene calls timed")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--out", default="results/benchmarks/bench_tracking.json")
+    ap.add_argument("--cores", choices=("one", "all"), default="one", help="pin to one core?")
     args = ap.parse_args()
+    if args.cores == "one":
+        pin_to_one_core()
     load = os.getloadavg()[0]
     machine = (
         f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-        f"load {load:.2f}, jax {jax.__version__} on {jax.devices()[0].platform}"
+        f"{len(os.sched_getaffinity(0))} used, load {load:.2f}, "
+        f"jax {jax.__version__} on {jax.devices()[0].platform}"
     )
     print("machine:", machine)
     pyramid = dataclasses.replace(PyramidConfig.v03(), mirror_test=True)

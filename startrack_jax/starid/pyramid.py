@@ -36,6 +36,8 @@ is not computed, never silently truncated).
 
 from __future__ import annotations
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -178,7 +180,10 @@ class Identification(eqx.Module):
     false_match: Float[Array, " B"]
 
 
-@eqx.filter_jit
+# jax.jit, not eqx.filter_jit: the database is a pytree of arrays (its two scalars static) and
+# the switches are hashable, so jax's C++ dispatch applies — a one-scene call measured 0.24 ms
+# through filter_jit's per-call partitioning
+@functools.partial(jax.jit, static_argnums=(1, 2, 7))
 def _identify_batch(
     db: DeviceDatabase, config: PyramidConfig, chunk: int, v, m, c, mask, vectorise: bool = False
 ):
@@ -229,15 +234,15 @@ def identify(
             raise ValueError(
                 f"database prepared for δθ = {db.tolerance}″, config has {config.tolerance_arcsec}″"
             )
-    v = jnp.asarray(scenes.vectors, dtype=jnp.float64)
-    mask = jnp.asarray(scenes.mask, dtype=bool)
-    m = jnp.asarray(scenes.magnitudes, dtype=jnp.float64)
+    v = typed_array(scenes.vectors, np.float64)
+    mask = typed_array(scenes.mask, np.bool_)
+    m = typed_array(scenes.magnitudes, np.float64)
     k_db = db.colours.shape[1]
     col = getattr(scenes, "colours", None)
     if col is None:
-        c = jnp.full(mask.shape + (k_db,), jnp.nan)
+        c = np.full(mask.shape + (k_db,), np.nan)
     else:
-        c = jnp.asarray(col, dtype=jnp.float64)
+        c = typed_array(col, np.float64)
         c = c[..., None] if c.ndim == mask.ndim else c
     if v.shape != mask.shape + (3,) or m.shape != mask.shape:
         raise ValueError(f"vectors {v.shape}, magnitudes {m.shape} and mask {mask.shape} disagree")
@@ -268,14 +273,35 @@ def identify(
         return out
     # mirror test (reference module docstring): the failed scenes again with x negated; the
     # others go in empty (their mask cleared), so they cost nothing and keep their shapes
+    failed, v_mirrored, mask_failed = _mirror_inputs(out.status, v, mask)
+    if not bool(jnp.any(failed)):
+        return out  # nothing to retry: the merge below would return ``out`` unchanged
+    flipped = _identify_batch(*common, v_mirrored, m, c, mask_failed, bool(vectorise))
+    return _with_mirror_outcomes(out, flipped, failed)
+
+
+def typed_array(x, dtype):
+    """``x`` as an array of ``dtype``: a jax array stays on its device, anything else becomes
+    numpy (the jitted call moves it, cheaper than an eager ``jnp.asarray``)."""
+    if isinstance(x, jax.Array):
+        return x if x.dtype == dtype else x.astype(dtype)
+    return np.asarray(x, dtype)
+
+
+@jax.jit
+def _mirror_inputs(status, v, mask):
+    """(failed ``(B,)``, x-negated vectors, mask of the failed scenes only)."""
     failed = (
-        (out.status != Status.IDENTIFIED)
-        & (out.status != Status.TOO_FEW_STARS)
-        & (out.status != Status.OVERFLOW)
+        (status != Status.IDENTIFIED)
+        & (status != Status.TOO_FEW_STARS)
+        & (status != Status.OVERFLOW)
     )
-    flipped = _identify_batch(
-        *common, v * jnp.array([-1.0, 1.0, 1.0]), m, c, mask & failed[:, None], bool(vectorise)
-    )
+    return failed, v * jnp.array([-1.0, 1.0, 1.0]), mask & failed[:, None]
+
+
+@jax.jit
+def _with_mirror_outcomes(out: Identification, flipped: Identification, failed) -> Identification:
+    """``out`` with the failed scenes whose mirror image identifies marked MIRROR_IMAGE."""
     mirror = failed & (flipped.status == Status.IDENTIFIED)
     return Identification(
         out.ids,

@@ -61,7 +61,7 @@ from .config import ARCSEC, PyramidConfig, Status
 from .device_database import DeviceDatabase
 from .false_match import false_match_probability
 from .pairs import PairDatabase
-from .pyramid import identify
+from .pyramid import identify, typed_array
 from .pyramid_steps import compaction_order
 
 
@@ -312,11 +312,6 @@ def _track_batch(tdb: TrackingDatabase, config: TrackingConfig, v, m, mask, prio
     return Track(ids, status, att, prob, k, jnp.zeros(status.shape, bool))
 
 
-def _typed(x, dtype):
-    """``x`` unchanged if it is a jax array of ``dtype``, else a numpy array of it."""
-    return x if isinstance(x, jax.Array) and x.dtype == dtype else np.asarray(x, dtype)
-
-
 def _checked_priors(prior_attitudes, prior_error_deg, b: int, max_window: float, tight: float):
     prior = np.asarray(prior_attitudes, np.float64)
     if prior.shape == (3, 3):
@@ -371,9 +366,9 @@ def track(
     # numpy or float64 jax arrays go to the compiled kernel as they are (``jnp.asarray`` in
     # Python costs more than a one-scene call's whole computation)
     v, m, mask = (
-        _typed(scenes.vectors, np.float64),
-        _typed(scenes.magnitudes, np.float64),
-        _typed(scenes.mask, np.bool_),
+        typed_array(scenes.vectors, np.float64),
+        typed_array(scenes.magnitudes, np.float64),
+        typed_array(scenes.mask, np.bool_),
     )
     if v.ndim != 3 or v.shape != mask.shape + (3,) or m.shape != mask.shape:
         raise ValueError(f"vectors {v.shape}, magnitudes {m.shape} and mask {mask.shape} disagree")
