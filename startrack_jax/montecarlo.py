@@ -40,7 +40,7 @@ from typing import Any
 
 import jax
 import numpy as np
-from tqdm import tqdm
+from tqdm.auto import tqdm  # a widget in Jupyter, text elsewhere
 
 from . import observe as ob
 from .checkpoints import CheckpointError as CheckpointError  # re-exported
@@ -337,7 +337,7 @@ def run_monte_carlo(
         seed: PRNG seed (scene i uses ``fold_in(PRNGKey(seed), i)``).
         chunk: scenes per chunk (the unit of checkpointing); results do not depend on it.
         out_dir: folder for the manifest and chunk files; None: nothing is written.
-        progress: tqdm progress bar.
+        progress: a progress bar (tqdm.auto: a widget in Jupyter, text elsewhere).
         max_chunks: stop after computing this many new chunks (an interrupted run; the result
             then covers only the chunks done, ``n_scenes`` is their scene count).
         client: a ``dask.distributed.Client``: chunks run as its tasks (``montecarlo_dask``);

@@ -12,6 +12,7 @@ import numpy as np
 import bound
 import photometry as ph
 from startrack_jax.catalog.registry import catalog_chunks
+from startrack_jax.plots import plot_sky_map
 
 from ..results import RunResult
 from .photometry import Star
@@ -274,10 +275,7 @@ def run_sky_map(p: SkyMap, seed: int) -> RunResult:
             q["relative uncertainty"] = s / th
     fig = plt.figure(figsize=(8, 4.5))
     ax = fig.add_subplot(111, projection="mollweide")
-    sc = ax.scatter(
-        np.where(ra > np.pi, ra - 2 * np.pi, ra), dec, c=np.log10(arcsec), s=12, cmap="viridis"
-    )
-    fig.colorbar(sc, label="log10 θ_rms,min [arcsec]")
+    plot_sky_map(ra, dec, np.log10(arcsec), ax, label="log10 θ_rms,min [arcsec]")
     ax.set_title(
         f"D = {p.diameter:g} m, t = {p.exposure:g} s, {p.fov_deg:g}° FOV, {p.catalog}", fontsize=9
     )

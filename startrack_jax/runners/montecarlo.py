@@ -5,10 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import matplotlib.pyplot as plt
-import numpy as np
 
 from startrack_jax.montecarlo import MonteCarloSetup, run_monte_carlo
 from startrack_jax.montecarlo_dask import client_for
+from startrack_jax.plots import plot_error_histogram
 from startrack_jax.presets import thesis_setup
 from startrack_jax.starid import PyramidConfig, identify, identify_reference
 
@@ -122,18 +122,9 @@ def run_pyramid_monte_carlo(p: PyramidMonteCarlo, seed: int) -> RunResult:
         for a, b, n in zip(edges[:-1], edges[1:], res.histogram, strict=True)
     ]
     fig, ax = plt.subplots(figsize=(7, 4))
-    # bin 0 is [0, 0.1″): empty in practice (centroid noise ~ minutes of arc), not drawn
-    ax.stairs(np.maximum(res.histogram[1:], 0.5), edges[1:], baseline=0.5)
-    top = max(int(res.histogram.max(initial=0)), 1)
-    for deg in (1, 30):
-        ax.axvline(deg * 3600, color="r", ls="--", lw=1)
-        ax.text(deg * 3600, top, f" {deg}°", color="r", va="top")
+    plot_error_histogram(res.histogram, edges, ax)
     cfg = p.pyramid()
     ax.set(
-        xscale="log",
-        yscale="log",
-        xlabel="attitude error (Eq. 4.8) [arcsec]",
-        ylabel="identified scenes per bin",
         title=f"{res.n_scenes} scenes, {p.order} order, {cfg.kernel_kind}, "
         f"max kernels {cfg.max_kernels or '∞'}, mirror all triads "
         f"{cfg.mirror_check_all_triads}, tol V {cfg.magnitude_tolerance}, "

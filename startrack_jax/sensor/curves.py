@@ -248,7 +248,7 @@ def image_curves(
     det, cen_err, mobs = [], [], []
     batches = range(0, n_frames, s.frames_per_batch)
     if progress:
-        from tqdm import tqdm
+        from tqdm.auto import tqdm
 
         batches = tqdm(batches, desc="image curves")
     for b0 in batches:
