@@ -100,13 +100,17 @@ def _cached_relation(
     return ph.colour_temperature_relation(*colour, t_min, t_max)
 
 
-def _binned_blocks(bins: np.ndarray, w: np.ndarray, r: np.ndarray, n: int) -> np.ndarray:
-    """Σ_{i in bin} w_i (I₃ − r_i r_iᵀ) for every bin, shape ``(n, 3, 3)`` (Eq. 7.21)."""
+def _binned_blocks(keys: np.ndarray, w: np.ndarray, r: np.ndarray, n: int) -> np.ndarray:
+    """Σ_{i: key_i = k} w_i (I₃ − r_i r_iᵀ) for every key k < n, shape ``(n, 3, 3)`` (Eq. 7.21).
+
+    Six weighted ``bincount`` passes (the symmetric entries) and one for the trace term; the
+    weights w·r_i are formed once."""
     out = np.empty((n, 3, 3))
-    total = np.bincount(bins, weights=w, minlength=n)
+    total = np.bincount(keys, weights=w, minlength=n)
+    wr = w[:, None] * r
     for i in range(3):
         for j in range(i, 3):
-            s = np.bincount(bins, weights=w * r[:, i] * r[:, j], minlength=n)
+            s = np.bincount(keys, weights=wr[:, i] * r[:, j], minlength=n)
             out[:, i, j] = out[:, j, i] = (total if i == j else 0.0) - s
     return out
 
@@ -148,7 +152,8 @@ class FisherAccumulator:
     ) -> FisherAccumulator:
         """Add stars (rows with NaN T or C are counted as unusable). Returns self."""
         ok = np.isfinite(temperature) & np.isfinite(dilution) & np.isfinite(magnitude)
-        self.unusable += int(np.sum(~ok))
+        n_ok = int(np.count_nonzero(ok))
+        self.unusable += len(ok) - n_ok
         step = self.edges[1] - self.edges[0]
         if np.allclose(np.diff(self.edges), step):  # uniform bins: O(1) per star
             b = np.floor((np.where(ok, magnitude, self.edges[0]) - self.edges[0]) / step)
@@ -156,20 +161,26 @@ class FisherAccumulator:
         else:
             b = np.searchsorted(self.edges, magnitude, side="right") - 1
         inside = ok & (b >= 0) & (b < len(self.counts))
-        self.outside += int(np.sum(ok & ~inside))
-        b, r = b[inside], unit_vectors[inside]
-        w = dilution[inside] * temperature[inside] ** 5  # C T⁵ (Eq. 7.24)
-        d, t = self.photon_cut
-        iota = np.asarray(expected_photons(temperature[inside], dilution[inside], d, t))
-        bright = iota >= 1.0
-        self.log_iota_offset += float(np.sum(np.log10(iota) + 0.4 * magnitude[inside]))
+        n_inside = int(np.count_nonzero(inside))
+        self.outside += n_ok - n_inside
+        t, c, r, m = temperature, dilution, unit_vectors, magnitude
+        if n_inside < len(inside):  # copies only when some star is dropped
+            b, t, c, r, m = b[inside], t[inside], c[inside], r[inside], m[inside]
+        t2 = t * t
+        w = c * (t2 * t2 * t)  # C T⁵ (Eq. 7.24)
+        d, e = self.photon_cut
+        iota = np.asarray(expected_photons(t, c, d, e))
+        self.log_iota_offset += float(np.sum(np.log10(iota)) + 0.4 * np.sum(m))
+        # one pass for both sums: key 2·bin + (ι ≥ 1); all stars = both keys of a bin, the
+        # photon-cut sums = the odd keys
         n = len(self.counts)
-        for counts, mats, sel in (
-            (self.counts, self.matrices, slice(None)),
-            (self.counts_cut, self.matrices_cut, bright),
-        ):
-            counts += np.bincount(b[sel], minlength=n)
-            mats += _binned_blocks(b[sel], w[sel], r[sel], n)
+        keys = 2 * b + (iota >= 1.0)
+        counts = np.bincount(keys, minlength=2 * n).reshape(n, 2)
+        mats = _binned_blocks(keys, w, r, 2 * n).reshape(n, 2, 3, 3)
+        self.counts += counts.sum(axis=1)
+        self.counts_cut += counts[:, 1]
+        self.matrices += mats[:, 0] + mats[:, 1]
+        self.matrices_cut += mats[:, 1]
         return self
 
     def add_table(self, table: StarTable, model: StarModel = StarModel()) -> FisherAccumulator:

@@ -87,3 +87,37 @@ def test_photon_cut_drops_faint_stars():
     n_bright = int(np.sum(bound.expected_photons(t[usable], c[usable], 1e-4, 1e-4) >= 1))
     assert acc.counts_cut.sum() == n_bright < acc.counts.sum()
     assert acc.theta_rms(photon_cut=True) > acc.theta_rms()
+
+
+@pytest.mark.parametrize("uniform", [True, False])
+def test_binned_sums_equal_a_per_star_numpy_sum(uniform):
+    rng = np.random.default_rng(7)
+    n = 5000
+    r = rng.normal(size=(n, 3))
+    r /= np.linalg.norm(r, axis=1, keepdims=True)
+    m = rng.uniform(-4.0, 27.0, n)  # some outside the default edges [-2, 25]
+    t = rng.uniform(2500.0, 30000.0, n)
+    c = 10 ** (-0.4 * m) * rng.uniform(1e-17, 1e-15, n)
+    t[::97] = np.nan  # unusable
+    edges = np.arange(-2.0, 25.0001, 0.5) if uniform else np.array([-2.0, 0.0, 3.0, 9.0, 25.0])
+    acc = bound.FisherAccumulator(edges).add_stars(r, m, t, c)
+    ok = np.isfinite(t)
+    b = np.searchsorted(edges, m, side="right") - 1
+    inside = ok & (b >= 0) & (b < len(edges) - 1)
+    iota = np.asarray(bound.expected_photons(t[inside], c[inside], *acc.photon_cut))
+    want = np.zeros((len(edges) - 1, 3, 3))
+    want_cut = np.zeros_like(want)
+    for k, ri, wi, bright in zip(
+        b[inside], r[inside], c[inside] * t[inside] ** 5, iota >= 1.0, strict=True
+    ):
+        block = wi * (np.eye(3) - np.outer(ri, ri))
+        want[k] += block
+        want_cut[k] += block if bright else 0.0
+    assert acc.unusable == np.sum(~ok) and acc.outside == np.sum(ok & ~inside)
+    # tolerance: another summation order over ≤ 5000 terms, ≤ n·ε ≈ 1e-12 relative
+    np.testing.assert_array_equal(acc.counts, np.bincount(b[inside], minlength=len(edges) - 1))
+    np.testing.assert_allclose(acc.matrices, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+    np.testing.assert_allclose(
+        acc.matrices_cut, want_cut, rtol=1e-12, atol=1e-12 * np.abs(want).max()
+    )
+    assert 0 < acc.counts_cut.sum() < acc.counts.sum()
