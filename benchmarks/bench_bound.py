@@ -248,6 +248,29 @@ def bench_streaming(rows: int, chunk_rows: int, seed: int, workdir: Path) -> dic
     )
     out["rows_per_s"] = small_rows / total
     out["iter_2mass_rows_per_s"] = small_rows / parse
+    # the baseline reader: pandas' C parser on the same file and fields, without iter_2mass's
+    # per-record checks (field count, numbers, ranges) and their file:line errors
+    import pandas as pd
+
+    t0 = time.perf_counter()
+    n_pd = 0
+    for frame in pd.read_csv(
+        small,
+        sep="|",
+        header=None,
+        usecols=[0, 1, 6, 8, 10, 12, 14, 16, 18, 21],
+        na_values=["\\N"],
+        keep_default_na=False,
+        chunksize=chunk_rows,
+    ):
+        n_pd += len(frame)
+    t_pd = time.perf_counter() - t0
+    assert n_pd == small_rows, (n_pd, small_rows)
+    out["pandas_read_csv_rows_per_s"] = small_rows / t_pd
+    print(
+        f"    baseline pandas.read_csv (C engine, same 10 fields, no checks): "
+        f"{small_rows / t_pd:.3g} rows/s = {parse / t_pd:.1f}x iter_2mass"
+    )
     return out
 
 
