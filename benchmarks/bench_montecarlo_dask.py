@@ -15,16 +15,23 @@ import sys
 import time
 from pathlib import Path
 
+import _report
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def _one_process(scenes: int, chunk: int) -> tuple[float, dict]:
-    from startrack_jax import montecarlo as mc
+def _setup():
     from startrack_jax.presets import thesis_setup
     from startrack_jax.starid import PyramidConfig
 
-    setup = thesis_setup("magnitude", PyramidConfig.v03())
+    return thesis_setup("magnitude", PyramidConfig.v03())
+
+
+def _one_process(setup, scenes: int, chunk: int) -> tuple[float, dict[str, int]]:
+    """(scenes/s, the totals) of one process, compilation excluded."""
+    from startrack_jax import montecarlo as mc
+
     mc.run_monte_carlo(setup, chunk, seed=1, chunk=chunk, progress=False)  # compile
     t0 = time.perf_counter()
     one = mc.run_monte_carlo(setup, scenes, seed=5, chunk=chunk, progress=False)
@@ -34,8 +41,6 @@ def _one_process(scenes: int, chunk: int) -> tuple[float, dict]:
 def main() -> None:
     from startrack_jax import montecarlo as mc
     from startrack_jax.montecarlo_dask import client_for
-    from startrack_jax.presets import thesis_setup
-    from startrack_jax.starid import PyramidConfig
 
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--scenes", type=int, default=40_000)
@@ -46,8 +51,8 @@ def main() -> None:
         from startrack_jax.cores import pin_to_one_core
 
         pin_to_one_core()
-        rate, counts = _one_process(args.scenes, args.chunk)
-        print(json.dumps({"rate": rate, "counts": {str(k): v for k, v in counts.items()}}))
+        rate, counts = _one_process(_setup(), args.scenes, args.chunk)
+        print(json.dumps({"rate": rate, "counts": counts}))
         return
     child = subprocess.run(
         [sys.executable, __file__, "--pinned-child", "--scenes", str(args.scenes)]
@@ -57,9 +62,9 @@ def main() -> None:
         check=True,
     )
     pinned = json.loads(child.stdout.strip().splitlines()[-1])
-    setup = thesis_setup("magnitude", PyramidConfig.v03())
-    rate, counts = _one_process(args.scenes, args.chunk)
-    if pinned["counts"] != {str(k): v for k, v in counts.items()}:
+    setup = _setup()
+    rate, counts = _one_process(setup, args.scenes, args.chunk)
+    if pinned["counts"] != counts:
         raise SystemExit("totals differ between the pinned and the unpinned process")
     rows = {"one process": rate, "one process, 1 core": pinned["rate"]}
     for workers in (1, 2):
@@ -81,11 +86,7 @@ def main() -> None:
     )
     for name, rate in rows.items():
         print(f"  {name:20s} {rate:9.0f} scenes/s  ({rate / rows['one process']:.2f}x)")
-    out = ROOT / "results" / "benchmarks"
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "bench_montecarlo_dask.json").write_text(
-        json.dumps({"scenes_per_s": rows, "load": load, "scenes": args.scenes}, indent=1)
-    )
+    _report.write("bench_montecarlo_dask", {"scenes_per_s": rows, "scenes": args.scenes})
 
 
 if __name__ == "__main__":

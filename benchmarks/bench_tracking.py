@@ -16,20 +16,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
-import os
-import platform
 import time
-from pathlib import Path
 
+import _report
 import jax
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from startrack_jax import observe as ob
 from startrack_jax.cores import pin_to_one_core
-from startrack_jax.files import atomic_write
 from startrack_jax.presets import thesis_setup
 from startrack_jax.starid import PyramidConfig, Status, identify, prepare_database
 from startrack_jax.starid.tracking import TrackingConfig, prepare_tracking, track
@@ -64,13 +60,7 @@ def main() -> None:
     args = ap.parse_args()
     if args.cores == "one":
         pin_to_one_core()
-    load = os.getloadavg()[0]
-    machine = (
-        f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-        f"{len(os.sched_getaffinity(0))} used, load {load:.2f}, "
-        f"jax {jax.__version__} on {jax.devices()[0].platform}"
-    )
-    print("machine:", machine)
+    print("machine:", _report.machine())
     pyramid = dataclasses.replace(PyramidConfig.v03(), mirror_test=True)
     setup = thesis_setup("magnitude", pyramid)
     db = prepare_database(setup.database, pyramid.tolerance_arcsec)
@@ -82,7 +72,7 @@ def main() -> None:
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
     turn = Rotation.from_rotvec(axes * math.radians(0.1)).as_matrix()
     prior = np.einsum("bij,bjk->bik", np.asarray(truth.attitudes), turn)
-    out = {"machine": machine, "scenes": args.scenes}
+    out = {"scenes": args.scenes}
     t_track = _best(lambda: track(tdb, scenes, prior, 0.2, cfg).status, args.repeat)
     t_lis = _best(lambda: identify(db, scenes, pyramid).status, args.repeat)
     res_t = track(tdb, scenes, prior, 0.2, cfg)
@@ -119,10 +109,7 @@ def main() -> None:
     )
     for k, v in out["one_scene_call_ms"].items():
         print(f"one-scene call, {k}: {v:.3f} ms (median of {args.calls})")
-    path = Path(args.out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(path, json.dumps(out, indent=2))
-    print("->", path)
+    _report.write("bench_tracking", out, args.out)
 
 
 if __name__ == "__main__":
