@@ -272,7 +272,8 @@ def identify(
     if not config.mirror_test:
         return out
     # mirror test (reference module docstring): the failed scenes again with x negated; the
-    # others go in empty (their mask cleared), so they cost nothing and keep their shapes
+    # others go in empty (their mask cleared) and keep the batch's shape, so the same compiled
+    # program serves; an empty scene still costs its loop step (≈ 28 µs measured on CPU)
     failed, v_mirrored, mask_failed = _mirror_inputs(out.status, v, mask)
     if not bool(jnp.any(failed)):
         return out  # nothing to retry: the merge below would return ``out`` unchanged
