@@ -97,7 +97,7 @@ def estimate_attitude(observed, reference, weights=None) -> np.ndarray:
     return u @ vt
 
 
-def rotation_matrix(phi: Float[Array, "3"]) -> Float[Array, "3 3"]:
+def rotation_matrix(phi: Float[ArrayLike, "3"]) -> Float[Array, "3 3"]:
     """exp([φ]×), the rotation by the rotation vector φ [rad] (R p = p + φ × p + …), by
     Rodrigues' formula (exact, smooth at φ = 0); JAX, differentiable."""
     theta2 = jnp.sum(phi * phi)
@@ -110,7 +110,9 @@ def rotation_matrix(phi: Float[Array, "3"]) -> Float[Array, "3 3"]:
 
 
 def wahba_svd(
-    observed: Float[Array, "n 3"], reference: Float[Array, "n 3"], weights: Float[Array, " n"]
+    observed: Float[ArrayLike, "n 3"],
+    reference: Float[ArrayLike, "n 3"],
+    weights: Float[ArrayLike, " n"],
 ) -> Float[Array, "3 3"]:
     """``estimate_attitude`` for one set of vectors in JAX (jit/vmap-able, differentiable):
     A = U diag(1, 1, det U · det V) Vᵀ of B = Σ wᵢ bᵢ rᵢᵀ = U S Vᵀ, so observed ≈ A @ reference."""

@@ -97,15 +97,8 @@ COUNT_KEYS = (
     "stars_incorrect_not_in_catalogue",
     "scenes_with_incorrect_star",
 )
-_STATUS_KEYS = {
-    Status.IDENTIFIED: "status_identified",
-    Status.NO_MATCH: "status_no_match",
-    Status.AMBIGUOUS: "status_ambiguous",
-    Status.TOO_FEW_STARS: "status_too_few_stars",
-    Status.GAVE_UP: "status_gave_up",
-    Status.REJECTED: "status_rejected",
-    Status.MIRROR_IMAGE: "status_mirror_image",
-}
+# "status_identified", …: every status but OVERFLOW (counted as "overflow", apart)
+_STATUS_KEYS = {s: f"status_{s.name.lower()}" for s in Status if s != Status.OVERFLOW}
 
 
 @dataclass(frozen=True)
@@ -125,9 +118,10 @@ class MonteCarloSetup:
             and attitudes ``(B, 3, 3)`` (default the batched JAX Pyramid, ``starid.identify``;
             ``starid.identify_reference`` gives the same outcomes, ~20× slower).
         label: free text stored in the manifest.
-        identifier_database: what ``identifier`` is given — ``database`` prepared once
-            (``prepare_database``) for ``starid.identify``, ``database`` itself for any
-            other identifier. Set on construction, not an argument.
+        database_tolerance_arcsec: δθ [″] to prepare the database for (None: the pyramid's);
+            a larger one serves a δθ sweep with one compile, same outcomes.
+        identifier_database: set on construction: ``database`` prepared once for
+            ``starid.identify``, ``database`` itself for any other identifier.
     """
 
     index: ob.SkyIndex
@@ -139,6 +133,7 @@ class MonteCarloSetup:
     exact_error: bool = False
     identifier: Callable[..., Any] = field(default=identify, compare=False)
     label: str = ""
+    database_tolerance_arcsec: float | None = None
     identifier_database: PairDatabase | DeviceDatabase = field(
         init=False, repr=False, compare=False
     )
@@ -149,9 +144,10 @@ class MonteCarloSetup:
         ids = np.asarray(self.index.ids)
         if len(self.id_map) <= max(int(ids.max()), 0):
             raise ValueError("id_map must cover every observation-catalogue row of the index")
+        tolerance = self.database_tolerance_arcsec or self.pyramid.tolerance_arcsec
         prepared = self.database
         if self.identifier is identify:
-            prepared = prepare_database(self.database, self.pyramid.tolerance_arcsec)
+            prepared = prepare_database(self.database, tolerance)
         object.__setattr__(self, "identifier_database", prepared)
 
     def fingerprint(self, seed: int) -> str:

@@ -17,7 +17,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 from jax.scipy.stats import norm
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 
 class ObservationCurves(eqx.Module):
@@ -44,7 +44,7 @@ class ObservationCurves(eqx.Module):
         """The grid [mag]."""
         return self.magx0 + self.step * np.arange(self.detection.shape[0])
 
-    def at(self, magx: Array) -> tuple[Array, Array, Array, Array]:
+    def at(self, magx: ArrayLike) -> tuple[Array, Array, Array, Array]:
         """(p_detect, σ_c [px], σ_m [mag], bias [mag]) at ``magx``."""
         k = self.detection.shape[0]
         pos = jnp.clip((magx - self.magx0) / self.step, 0.0, k - 1.0)

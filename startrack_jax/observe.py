@@ -36,7 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 from scipy.spatial import cKDTree
 
 from . import xla_cpu as xc
@@ -67,10 +67,12 @@ class FalseStars:
 
 @dataclass(frozen=True)
 class ObservationConfig:
-    """Configuration of the simulator. Every field but ``m_offset`` is static (it changes
-    compiled shapes or branches); ``m_offset`` is traced, so a sweep over it with one
-    ``SkyIndex`` compiles once (build the index at the sweep's most sensitive m_offset: its
-    ``p_min`` cut depends on it).
+    """Configuration of the simulator. ``fov_deg``, ``m_offset`` and the curves (hence the
+    centroid-noise scale, ``ObservationCurves.with_centroid_scale``) are traced: a sweep over
+    them with one ``SkyIndex`` compiles once (build the index at the sweep's widest FOV and
+    most sensitive m_offset: its candidate lists and ``p_min`` cut depend on them; ``simulate``
+    refuses a config that would see stars the index lacks). The other fields change compiled
+    shapes or branches and are static.
 
     Attributes:
         fov_deg: full width of the square FOV [deg] (thesis: 25.457).
@@ -125,6 +127,27 @@ class SkyIndex(eqx.Module):
     ids: Array  # catalogue index (row in the input table)
     candidates: Array  # (n_cells, M) rows into the arrays above; N-1 = padding
     grid: int = eqx.field(static=True)
+    fov_deg: float = eqx.field(static=True)  # the widest FOV the candidate lists cover
+    p_min: float = eqx.field(static=True)  # the detection-probability cut of the build
+    brightest_dropped: float = eqx.field(static=True)  # magnitude of the brightest star cut
+
+
+class ObservationValues(eqx.Module):
+    """An ``ObservationConfig``'s traced scalars (``ObservationValues.of``)."""
+
+    m_offset: Float[Array, ""]
+    tan_half_fov: Float[Array, ""]
+    pixel_pitch: Float[Array, ""]  # [rad]: the central pixel's angle
+
+    @classmethod
+    def of(cls, config: ObservationConfig) -> ObservationValues:
+        """The values, computed on the host as ``config``'s properties (bit-identical)."""
+        return cls(
+            *(
+                jnp.asarray(x, jnp.float64)
+                for x in (config.m_offset, config.tan_half_fov, config.pixel_pitch)
+            )
+        )
 
 
 def build_sky_index(
@@ -142,6 +165,7 @@ def build_sky_index(
     mag = np.asarray(table.magnitude(magnitude), dtype=float)
     p = np.asarray(curves.at(jnp.asarray(mag - config.m_offset))[0])
     keep = np.flatnonzero(np.isfinite(mag) & (p >= p_min))
+    dropped = mag[np.isfinite(mag) & (p < p_min)]
     vec = table.unit_vectors()[keep]
     cols = (
         np.stack([np.asarray(table.colour(*c), dtype=float)[keep] for c in colours], -1)
@@ -168,6 +192,9 @@ def build_sky_index(
         jnp.asarray(np.append(keep, -1)),
         jnp.asarray(cand),
         grid,
+        float(config.fov_deg),
+        float(p_min),
+        float(dropped.min()) if dropped.size else math.inf,
     )
 
 
@@ -187,13 +214,15 @@ def _star_tables(index: SkyIndex, curves: ObservationCurves, m_offset: Array):
     )
 
 
-def _one_scene(key, attitude, cell, index: SkyIndex, tables, config: ObservationConfig):
+def _one_scene(key, attitude, cell, index: SkyIndex, tables, config, values: ObservationValues):
     """One scene up to its ordering: the rows (detections in candidate order, then false stars)
     and their sort keys. ``key``: the scene's raw threefry key; ``cell``: the cube-map cell of
-    the boresight; ``tables``: ``_star_tables``."""
+    the boresight; ``tables``: ``_star_tables``; ``config`` the static fields, ``values`` the
+    traced ones."""
     geometry, photometry = tables
     k_det, k_c, _, _, k_f = xc.split(key, 5)
-    t = config.tan_half_fov
+    t = values.tan_half_fov
+    pitch = values.pixel_pitch
     pad = index.vectors.shape[0] - 1
     cand = index.candidates[cell]
     g = geometry[cand]  # (M, 4): x, y, z, p
@@ -215,8 +244,8 @@ def _one_scene(key, attitude, cell, index: SkyIndex, tables, config: Observation
     u, v = jnp.where(real, x / z, 0.0), jnp.where(real, y / z, 0.0)
     # one normal draw for all (it stays one vectorised fusion): rows u, v, m, colours…
     noise = xc.normal(k_c, (3 + col.shape[1], config.n_max))
-    u = u + noise[0] * s_c * config.pixel_pitch
-    v = v + noise[1] * s_c * config.pixel_pitch
+    u = u + noise[0] * s_c * pitch
+    v = v + noise[1] * s_c * pitch
     m_obs = m_cat + bias + s_m * noise[2]
     col = col + s_m[:, None] * noise[3:].T
     ids = index.ids[star]
@@ -250,8 +279,8 @@ def _one_scene(key, attitude, cell, index: SkyIndex, tables, config: Observation
         # raster key, an exact integer, with the row index in the low bits: sorting these
         # integers is a stable argsort of the raster keys (keys beyond ±2^53, i.e. centroids
         # ~1e12 pixels off the sensor, would tie)
-        row = jnp.floor((v + t) / config.pixel_pitch)
-        col_px = jnp.floor((u + t) / config.pixel_pitch)
+        row = jnp.floor((v + t) / pitch)
+        col_px = jnp.floor((u + t) / pitch)
         shift = xc.index_bits(keep.shape[0])
         bound = float(2 ** min(53, 61 - shift))
         sort_key = jnp.clip(
@@ -268,9 +297,9 @@ def _one_scene(key, attitude, cell, index: SkyIndex, tables, config: Observation
     return (u, v, m_obs, col, ids, keep, n_detected, truncated), sort_key
 
 
-def _scenes(kd, attitudes, cells, index: SkyIndex, tables, config: ObservationConfig):
+def _scenes(kd, attitudes, cells, index: SkyIndex, tables, config, values):
     """A batch of scenes: ``_one_scene`` for each, then ordered, padded and masked."""
-    rows, sort_key = jax.vmap(lambda k, a, c: _one_scene(k, a, c, index, tables, config))(
+    rows, sort_key = jax.vmap(lambda k, a, c: _one_scene(k, a, c, index, tables, config, values))(
         kd, attitudes, cells
     )
     u, v, m_obs, col, ids, keep, n_detected, truncated = rows
@@ -297,14 +326,14 @@ def _scenes(kd, attitudes, cells, index: SkyIndex, tables, config: ObservationCo
 
 
 @eqx.filter_jit
-def _simulate_batch(index, curves, config, m_offset, key, start, n, attitudes):
+def _simulate_batch(index, curves, config, values, key, start, n, attitudes):
     keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(start + jnp.arange(n))
     if attitudes is None:
         attitudes = jax.vmap(lambda k: random_rotations(jax.random.fold_in(k, 7), 1)[0])(keys)
-    tables = _star_tables(index, curves, m_offset)
+    tables = _star_tables(index, curves, values.m_offset)
     cells = jax.vmap(lambda a: cell_of(a[2], index.grid))(attitudes)
     out = xc.map_batches(
-        lambda k, a, c: _scenes(k, a, c, index, tables, config),
+        lambda k, a, c: _scenes(k, a, c, index, tables, config, values),
         (xc.threefry_key_data(keys), attitudes, cells),
         n,
     )
@@ -320,15 +349,15 @@ def simulate(
     index: SkyIndex,
     config: ObservationConfig,
     key: jax.Array,
-    n_scenes: int,
-    attitudes: Float[Array, "B 3 3"] | None = None,
-    start: int = 0,
+    n_scenes: int | np.integer,
+    attitudes: Float[ArrayLike, "B 3 3"] | None = None,
+    start: int | np.integer = 0,
 ) -> tuple[Scenes, Truth]:
     """Simulate ``n_scenes`` scenes (indices start … start + n − 1 of the run ``key``).
 
     Args:
         index: ``build_sky_index(catalogue, config)``.
-        config: static configuration.
+        config: the configuration (its FOV and m_offset within the index's).
         key: the run's PRNG key.
         n_scenes: batch size, an integer in [0, ``MAX_SCENES_PER_CALL``] (all scenes of a call
             are held at once, ~3.7 kB each: for more, run ``montecarlo.run_monte_carlo``, which
@@ -340,8 +369,11 @@ def simulate(
         ``(scenes, truth)``.
 
     Raises:
-        UsageError (a ``ValueError``): ``n_scenes`` or ``start`` not an integer in range, or
-            ``attitudes`` not of shape ``(n_scenes, 3, 3)``.
+        UsageError (a ``ValueError``): ``n_scenes`` or ``start`` not an integer in range,
+            ``attitudes`` not of shape ``(n_scenes, 3, 3)``, or an index that lacks stars this
+            config would see: a FOV wider than the index's, or a star the index cut (p <
+            ``p_min`` at its build) detected with p ≥ ``p_min`` under this config's curves
+            and m_offset (the brightest cut star is checked: the curves fall with magnitude).
     """
     for name, value in (("n_scenes", n_scenes), ("start", start)):
         if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
@@ -354,21 +386,40 @@ def simulate(
         )
     if attitudes is not None and np.shape(attitudes) != (n_scenes, 3, 3):
         raise UsageError(f"attitudes must have shape ({n_scenes}, 3, 3), got {np.shape(attitudes)}")
-    n_scenes, start = int(n_scenes), int(start)
     curves = config.curves or default_curves()
-    # m_offset is traced (a sweep over it compiles once) and the curves are an argument of their
-    # own: the static part is the rest, replace() keeping every other field
-    static_cfg = dataclasses.replace(config, m_offset=0.0, curves=None)
+    _check_index_covers(index, config, curves)
+    n_scenes, start = int(n_scenes), int(start)
+    # FOV, m_offset and the curves are traced (a sweep over them compiles once): the static
+    # part is the rest, replace() keeping every other field
+    static_cfg = dataclasses.replace(config, m_offset=0.0, fov_deg=1.0, curves=None)
     return _simulate_batch(
         index,
         curves,
         static_cfg,
-        jnp.asarray(config.m_offset, jnp.float64),
+        ObservationValues.of(config),
         key,
         jnp.asarray(start),
         n_scenes,
         None if attitudes is None else jnp.asarray(attitudes),
     )
+
+
+def _check_index_covers(index: SkyIndex, config: ObservationConfig, curves) -> None:
+    """``UsageError`` if ``index`` lacks stars that ``config`` would see (``simulate``)."""
+    if config.fov_deg > index.fov_deg:
+        raise UsageError(
+            f"the sky index covers fov_deg <= {index.fov_deg}, the config has {config.fov_deg}: "
+            "build it at the widest FOV it is to serve"
+        )
+    if math.isfinite(index.brightest_dropped):
+        magx = jnp.asarray(float(index.brightest_dropped - config.m_offset), jnp.float64)
+        p = float(curves.at(magx)[0])  # one dtype whatever the caller's: no recompiles
+        if p >= index.p_min:
+            raise UsageError(
+                f"the sky index cut stars this config detects (V = {index.brightest_dropped:.2f}: "
+                f"p = {p:.1e} >= p_min = {index.p_min:g} at m_offset = {config.m_offset}): "
+                "build it with the config's curves at the most sensitive m_offset it is to serve"
+            )
 
 
 def to_pixels(scenes: Scenes, truth: Truth, config: ObservationConfig) -> np.ndarray:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import ArrayLike, Bool, Float, Int
 
 from .errors import UsageError
 
@@ -25,10 +25,11 @@ class Scenes(eqx.Module):
         mask: True for real entries, ``(B, n_max)``.
     """
 
-    vectors: Float[Array, "B n 3"]
-    magnitudes: Float[Array, "B n"]
-    colours: Float[Array, "B n k"]
-    mask: Array
+    # numpy or jax arrays (``from_arrays`` makes jax arrays; the identifiers take either)
+    vectors: Float[ArrayLike, "B n 3"]
+    magnitudes: Float[ArrayLike, "B n"]
+    colours: Float[ArrayLike, "B n k"]
+    mask: Bool[ArrayLike, "B n"]
 
     @classmethod
     def from_arrays(cls, vectors, magnitudes, mask, colours=None) -> Scenes:
@@ -85,7 +86,7 @@ class Truth(eqx.Module):
             not by ``n_brightest``: such scenes must be counted apart, never scored silently.
     """
 
-    ids: Array
-    attitudes: Float[Array, "B 3 3"]
-    n_detected: Array
-    truncated: Array
+    ids: Int[ArrayLike, "B n"]
+    attitudes: Float[ArrayLike, "B 3 3"]
+    n_detected: Int[ArrayLike, " B"]
+    truncated: Bool[ArrayLike, " B"]

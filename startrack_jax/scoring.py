@@ -25,7 +25,6 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .attitude import attitude_error
-from .scenes import Scenes, Truth
 from .starid.config import Status
 
 
@@ -58,13 +57,15 @@ class Score(NamedTuple):
     incorrect: np.ndarray
 
 
-def score(scenes: Scenes, truth: Truth, result: Any, id_map, exact_error: bool = False) -> Score:
+def score(scenes: Any, truth: Any, result: Any, id_map, exact_error: bool = False) -> Score:
     """Score an identifier's ``result`` (``ids (B, n)`` identification-catalogue rows or −1,
     ``status (B,)``, ``attitudes (B, 3, 3)``) against the simulator's ``truth``.
 
     Args:
-        scenes: what the identifier saw (only ``mask`` is read).
-        truth: the simulator's truth (``ids`` are observation-catalogue rows).
+        scenes: what the identifier saw, ``Scenes`` or anything with its ``mask`` (the only
+            field read).
+        truth: the simulator's ``Truth`` (``ids`` are observation-catalogue rows), or anything
+            with its ``ids``, ``attitudes`` and ``truncated``.
         result: ``starid.identify`` or ``identify_reference`` output, or anything with those
             three fields.
         id_map: observation-catalogue row → identification-catalogue row (−1: absent),

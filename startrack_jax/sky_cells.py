@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 from jax import numpy as jnp
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, ArrayLike, Float, Int
 
 
 def face_point(face: int, u: float, v: float) -> np.ndarray:
@@ -44,7 +44,7 @@ def cube_cells(grid: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array(centres), np.array(radii)
 
 
-def cell_of(direction: Float[Array, "3"], grid: int) -> Int[Array, ""]:
+def cell_of(direction: Float[ArrayLike, "3"], grid: int) -> Int[Array, ""]:
     """Cell index of a (not necessarily unit) direction; JAX, vmap-able."""
     a = jnp.abs(direction)
     axis = jnp.argmax(a)

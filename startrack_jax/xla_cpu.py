@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
-from jaxtyping import Array, Bool, Float, Int, UInt
+from jaxtyping import Array, ArrayLike, Bool, Float, Int, UInt
 
 U32, U64 = jnp.uint32, jnp.uint64
 
@@ -58,25 +58,25 @@ def threefry2x32(k0, k1, x0, x1):
     return x0, x1
 
 
-def split(key: UInt[Array, " 2"], n: int) -> UInt[Array, "n 2"]:
+def split(key: UInt[ArrayLike, " 2"], n: int) -> UInt[Array, "n 2"]:
     """= ``jax.random.split(key, n)`` for a raw threefry key (uint32[2])."""
     c = lax.iota(U32, n)
     a, b = threefry2x32(key[0], key[1], jnp.zeros_like(c), c)
     return jnp.stack([a, b], -1)
 
 
-def bits_at(key: UInt[Array, " 2"], counter: UInt[Array, "*s"]) -> UInt[Array, "*s"]:
+def bits_at(key: UInt[ArrayLike, " 2"], counter: UInt[ArrayLike, "*s"]) -> UInt[Array, "*s"]:
     """64 random bits per uint32 counter: ``jax.random.bits(key, (n,), uint64)[counter]``."""
     hi, lo = threefry2x32(key[0], key[1], jnp.zeros_like(counter), counter)
     return (hi.astype(U64) << U64(32)) | lo.astype(U64)
 
 
-def bits(key: UInt[Array, " 2"], shape: tuple[int, ...]) -> UInt[Array, "..."]:
+def bits(key: UInt[ArrayLike, " 2"], shape: tuple[int, ...]) -> UInt[Array, "..."]:
     """= ``jax.random.bits(key, shape, uint64)``."""
     return bits_at(key, lax.iota(U32, math.prod(shape))).reshape(shape)
 
 
-def uniform_at(key: UInt[Array, " 2"], counter: UInt[Array, "*s"]) -> Float[Array, "*s"]:
+def uniform_at(key: UInt[ArrayLike, " 2"], counter: UInt[ArrayLike, "*s"]) -> Float[Array, "*s"]:
     """= ``jax.random.uniform(key, (n,))[counter]`` (float64 in [0, 1)): only the counters
     needed are hashed."""
     one = np.array(1.0).view(np.uint64)
@@ -124,7 +124,7 @@ def _log_table(bits: int = 7) -> tuple[np.ndarray, np.ndarray]:
 LOG_INV, LOG_C = _log_table()
 
 
-def log(x: Float[Array, "*s"]) -> Float[Array, "*s"]:
+def log(x: Float[ArrayLike, "*s"]) -> Float[Array, "*s"]:
     """Natural log of positive normal float64, without a division: x = 2^k m,
     log m = log c + log1p(m/c − 1) with c from a 128-entry table, |m/c − 1| < 2⁻⁸, and log1p
     by its Taylor series to degree 8 (error < 4e-16 plus one ulp of the result, tested)."""
@@ -169,7 +169,7 @@ AS241 = (  # Wichura (1988), Appl. Statist. 37, 477: central, near-tail and far-
 )  # fmt: skip
 
 
-def normal_inputs(b: UInt[Array, "*s"]) -> tuple[Array, Array, Array]:
+def normal_inputs(b: UInt[ArrayLike, "*s"]) -> tuple[Array, Array, Array]:
     """From 64-bit words: (t, q, negative). The top bit is the sign, the next 51 bits a give
     t = (2a + 1)·2⁻⁵³ in (0, ½] (never 0), q = t − ½ computed exactly."""
     a = (b >> U64(12)) & U64((1 << 51) - 1)
@@ -180,12 +180,12 @@ def normal_inputs(b: UInt[Array, "*s"]) -> tuple[Array, Array, Array]:
     return t, q, (b >> U64(63)) == U64(1)
 
 
-def normal(key: UInt[Array, " 2"], shape: tuple[int, ...]) -> Float[Array, "..."]:
+def normal(key: UInt[ArrayLike, " 2"], shape: tuple[int, ...]) -> Float[Array, "..."]:
     """Standard normal variates: ``normal_from_bits(bits(key, shape))``."""
     return normal_from_bits(bits(key, shape))
 
 
-def normal_from_bits(b: UInt[Array, "*s"]) -> Float[Array, "*s"]:
+def normal_from_bits(b: UInt[ArrayLike, "*s"]) -> Float[Array, "*s"]:
     """z = ±Φ⁻¹(t) of ``normal_inputs(b)`` by AS241 (relative error ~1e-16 by its author; the
     tests bound it against ``jax.scipy.special.ndtri``). One division, last."""
     t, q, negative = normal_inputs(b)
@@ -224,7 +224,7 @@ def _pack(mask):
     return words, count, before
 
 
-def rank(mask: Bool[Array, " n"]) -> tuple[Int[Array, " n"], Int[Array, ""]]:
+def rank(mask: Bool[ArrayLike, " n"]) -> tuple[Int[Array, " n"], Int[Array, ""]]:
     """Number of True entries before each entry (= ``cumsum(mask) − mask``), and in all."""
     words, count, before = _pack(mask)
     below = (U64(1) << lax.iota(U64, 64)) - U64(1)
@@ -232,7 +232,7 @@ def rank(mask: Bool[Array, " n"]) -> tuple[Int[Array, " n"], Int[Array, ""]]:
     return r.reshape(-1)[: mask.shape[0]], jnp.sum(count)
 
 
-def first_true(mask: Bool[Array, " n"], n: int) -> tuple[Int[Array, " n"], Int[Array, ""]]:
+def first_true(mask: Bool[ArrayLike, " m"], n: int) -> tuple[Int[Array, " n"], Int[Array, ""]]:
     """Positions of the first n True entries in order, 0 after the last (=
     ``jnp.nonzero(mask, size=n, fill_value=0)[0]``), and the number of True entries."""
     words, count, before = _pack(mask)
@@ -259,7 +259,7 @@ def index_bits(n: int) -> int:
     return max(1, (n - 1).bit_length())
 
 
-def sort_rows(keys: Int[Array, "b s"]) -> Int[Array, "b s"]:
+def sort_rows(keys: Int[ArrayLike, "b s"]) -> Int[Array, "b s"]:
     """Each row of an int64 ``(B, S)`` array sorted ascending (= ``jnp.sort(keys, axis=1)``)
     by a bitonic network over the next power of two (padded with the int64 maximum)."""
     b, s = keys.shape

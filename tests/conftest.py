@@ -7,9 +7,13 @@
 # notebooks' kernels and the CLI's subprocesses inherit the worker's core.
 import os
 
-import jax
+from tests.typecheck import install
 
-from startrack_jax.cores import pin_to_one_core
+install()  # jaxtyping + beartype checks on every annotated call (tests/typecheck.py)
+
+import jax  # noqa: E402
+
+from startrack_jax.cores import pin_to_one_core  # noqa: E402
 
 if os.environ.get("PYTEST_XDIST_WORKER", "").startswith("gw"):
     pin_to_one_core(int(os.environ["PYTEST_XDIST_WORKER"][2:]))

@@ -74,14 +74,18 @@ def open_binary(path: Path):
     return open(path, "rb")
 
 
+PADDING = " \t\r\n"  # what pads a field of an ASCII fixed-width record
+
+
 def number(text: str, label: str) -> float:
     """The value of a numeric field; NaN if it is blank or the null marker ``\\N``.
 
     Raises:
-        RecordError: for anything but a finite decimal number (``nan``, ``inf``, ``1e999``,
-            ``1_2.1``, non-ASCII digits, text).
+        RecordError: for anything but a finite decimal number padded with ``PADDING``
+            (``nan``, ``inf``, ``1e999``, ``1_2.1``, non-ASCII digits, control characters,
+            text).
     """
-    field = text.strip()
+    field = text.strip(PADDING)
     if not field or field == NULL:
         return math.nan
     try:

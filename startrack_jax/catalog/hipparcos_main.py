@@ -84,7 +84,7 @@ _LIMITS = dict(
 _CHUNK_ROWS = 200_000  # more than the 118 218 published records: one chunk
 
 
-def _parse(record: str) -> tuple[float, ...] | None:
+def _parse(record: str) -> tuple[float | bool, ...] | None:
     fields = split(record, _FIELDS)
     if not fields[1].strip():
         raise RecordError("blank HIP number (H1)")

@@ -133,11 +133,10 @@ class StarTable:
         )
 
     @classmethod
-    def from_table(
-        cls, table: Any, catalog: str | None = None, epoch: float | None = None
-    ) -> StarTable:
+    def from_table(cls, table: Any, catalog: str | None = None, epoch: Any = None) -> StarTable:
         """A ``StarTable`` from an astropy ``Table``/``QTable`` with unit-carrying columns
-        (names and units: module docstring); ``catalog``/``epoch`` override ``table.meta``.
+        (names and units: module docstring); ``catalog``/``epoch`` override ``table.meta``
+        (``epoch``: a Julian year or an astropy ``Time``).
 
         Raises:
             ValueError: a required column (``ra``, ``dec``) or the epoch is missing, an angle

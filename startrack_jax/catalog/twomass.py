@@ -66,7 +66,7 @@ _LIMITS = dict(
 )
 
 
-def _parse(record: str) -> tuple[float, ...]:
+def _parse(record: str) -> tuple[float | bool, ...]:
     fields = split(record, _FIELDS)
     ra, dec = number(fields[_RA], "ra"), number(fields[_DEC], "decl")
     if np.isnan(ra) or np.isnan(dec):

@@ -17,8 +17,11 @@ sees the same attitudes: a paired comparison). The identifier is the thesis' at 
 (``pyramid``: "v01", Table 5.3, or "v03"). For δθ the runner also reports k = δθ / σ_pair at
 the best value, σ_pair = √2 σ the separation noise of two independent centroids of per-axis
 noise σ (``sigma_arcsec``: the observation model's at the magnitudes that dominate a scene).
-Each value compiles the identifier once (δθ fixes the neighbour table's shape; the other
-switches are static), and the result states compile + run time per value.
+The continuous parameters are traced, so a δθ sweep prepares the identifier's database once, at
+the largest δθ (``prepare_database``: the same outcomes as one per value), and compiles once;
+an m_offset sweep builds each value's sky index (its ``p_min`` cut, which changes the detection
+draws' ranks) and so compiles per value. The result states the first value's time (compile +
+run) and the others' (run only, for δθ).
 """
 
 from __future__ import annotations
@@ -81,11 +84,22 @@ def _setup(p: ConfigurationSweep, value: float):
     )
 
 
+def _setups(p: ConfigurationSweep):
+    """One setup per value; a δθ sweep shares one built at its largest value."""
+    if p.parameter != "tolerance_arcsec":
+        yield from (_setup(p, value) for value in p.values)
+        return
+    shared = dataclasses.replace(_setup(p, max(p.values)), database_tolerance_arcsec=max(p.values))
+    for value in p.values:
+        pyramid = dataclasses.replace(shared.pyramid, tolerance_arcsec=float(value))
+        yield dataclasses.replace(shared, pyramid=pyramid)
+
+
 def run_configuration_sweep(p: ConfigurationSweep, seed: int) -> RunResult:
     rows = []
-    for value in p.values:
-        t0 = time.perf_counter()
-        res = run_monte_carlo(_setup(p, value), p.n_scenes, seed, chunk=p.chunk, progress=False)
+    t0 = time.perf_counter()
+    for value, setup in zip(p.values, _setups(p), strict=True):
+        res = run_monte_carlo(setup, p.n_scenes, seed, chunk=p.chunk, progress=False)
         r = res.rates()
         n = res.counts["scored"]
         rows.append(
@@ -99,6 +113,7 @@ def run_configuration_sweep(p: ConfigurationSweep, seed: int) -> RunResult:
                 seconds=time.perf_counter() - t0,
             )
         )
+        t0 = time.perf_counter()
     values = np.array([x["value"] for x in rows])
     success = np.array([x["success"] for x in rows])
     q: dict[str, float] = {}
@@ -127,7 +142,8 @@ def run_configuration_sweep(p: ConfigurationSweep, seed: int) -> RunResult:
         )
     else:
         q["magnitude tolerance with the best success rate [mag]"] = best["value"]
-    q["seconds per value (compile + run)"] = float(np.mean([x["seconds"] for x in rows]))
+    q["seconds for the first value (setup, compile, run)"] = rows[0]["seconds"]
+    q["seconds per further value (mean)"] = float(np.mean([x["seconds"] for x in rows[1:]]))
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
     err = np.array([x["success_1sigma"] for x in rows])
     ax[0].errorbar(values, success, yerr=err, fmt="o", ms=4, capsize=2)

@@ -31,7 +31,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from photometry import photometric_system, reference_spectrum, spectrum_magnitudes
 from photometry.constants import NANOMETRE, PLANCK, SPEED_OF_LIGHT
@@ -205,7 +205,7 @@ class Camera(eqx.Module):
         )
 
     def electrons_v0(
-        self, temperature: Float[Array, "..."] | float = SUN_TEMPERATURE_K
+        self, temperature: Float[ArrayLike, "..."] | float = SUN_TEMPERATURE_K
     ) -> Float[Array, "... P"]:
         """Photo-electrons per exposure for a V = 0 star (before fill factor and PSF) [e⁻],
         per plane: A · τ · t · Q(T). Differentiable in ``temperature`` [K]."""

@@ -49,8 +49,8 @@ class WindowCentroids(NamedTuple):
 
 
 def window_centroid(
-    image: Float[ArrayLike, "rows cols"],
-    guesses: Float[ArrayLike, "... 2"],
+    image: ArrayLike,  # (rows, cols) and guesses (..., 2): checked in the body (Raises)
+    guesses: ArrayLike,
     size: int = 3,
     background: float | ArrayLike = 0.0,
     recentre: bool = False,

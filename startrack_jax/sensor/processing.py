@@ -83,7 +83,10 @@ def _check_bias_args(n_along: int, n_sample: int, n_reject: int) -> None:
 
 
 def line_bias(
-    image: Float[Array, "... rows cols"], n_sample: int, n_reject: int, axis: int = -2
+    image: ArrayLike,  # (..., rows, cols): checked in the body (Raises)
+    n_sample: int,
+    n_reject: int,
+    axis: int = -2,
 ) -> Float[Array, "... n"]:
     """§6.2 bias estimate of every column (``axis=-2``, sampling along rows) or row (``axis=-1``).
 
@@ -108,7 +111,9 @@ def _line_bias(image: Array, n_sample: int, n_reject: int, axis: int) -> Array:
     return trimmed_mean(jnp.take(image, idx, axis=axis), n_reject, axis)
 
 
-def trimmed_mean(sample: Float[Array, "..."], n_reject: int, axis: int = -1) -> Float[Array, "..."]:
+def trimmed_mean(
+    sample: Float[ArrayLike, "..."], n_reject: int, axis: int = -1
+) -> Float[Array, "..."]:
     """Mean along ``axis`` of ``sample`` without its ``n_reject`` largest entries (static).
 
     For few rejections (≤ 16) the largest entries are removed one at a time (max, mask), which
@@ -138,7 +143,7 @@ class BiasCorrection(NamedTuple):
 
 
 def correct_column_bias(
-    image: Float[ArrayLike, "... rows cols"],
+    image: ArrayLike,  # (..., rows, cols): checked in the body (Raises)
     n_sample: int = 136,
     n_reject: int = 8,
     *,
@@ -297,7 +302,7 @@ class Stars(NamedTuple):
 
 
 def extract_stars(
-    image: Float[ArrayLike, "... rows cols"],
+    image: ArrayLike,  # checked in the body, with a message naming the problem
     *,
     max_stars: int = 256,
     max_lit_pixels: int = 16384,

@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import ndtr
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from ..catalog import StarTable
 from ..projection import CameraGeometry, vector_to_pixel
@@ -151,7 +151,7 @@ class RenderTruth(eqx.Module):
 
 
 def project(
-    camera: Camera, vectors: Float[Array, "n 3"], attitude: Float[Array, "3 3"]
+    camera: Camera, vectors: Float[ArrayLike, "n 3"], attitude: Float[ArrayLike, "3 3"]
 ) -> tuple[Array, Array, Array]:
     """Pinhole projection: (x, y) [px] and "in front" (z > 0) of catalogue unit vectors.
 
@@ -171,7 +171,7 @@ def camera_geometry(camera: Camera) -> CameraGeometry:
 
 
 def star_electrons(
-    camera: Camera, v_mag: Float[Array, " n"], temperature: Float[Array, " n"]
+    camera: Camera, v_mag: Float[ArrayLike, " n"], temperature: Float[ArrayLike, " n"]
 ) -> Float[Array, "P n"]:
     """Photo-electrons per exposure reaching the focal plane (before the fill factor) [e⁻]:
     A τ t 10^(−0.4 V) Q_p(T), ``(P, n)``. Differentiable in both inputs."""
@@ -179,7 +179,7 @@ def star_electrons(
 
 
 def pixel_fractions(
-    camera: Camera, centre: Float[Array, " n"], first: Array
+    camera: Camera, centre: Float[ArrayLike, " n"], first: Array
 ) -> Float[Array, "P n S"]:
     """Fraction of a star's light on the active width of pixels ``first … first + S − 1`` along
     one axis, per plane: Φ((j + h − c)/σ) − Φ((j − h − c)/σ), h = √fill/2 [px]."""
@@ -191,7 +191,10 @@ def pixel_fractions(
 
 
 def star_stamps(
-    camera: Camera, x: Float[Array, " n"], y: Float[Array, " n"], electrons: Float[Array, "P n"]
+    camera: Camera,
+    x: Float[ArrayLike, " n"],
+    y: Float[ArrayLike, " n"],
+    electrons: Float[ArrayLike, "P n"],
 ) -> tuple[Array, Array, Array]:
     """Noiseless stamps [e⁻], ``(P, n, S, S)`` (rows, columns), and their first row/column.
 
@@ -225,9 +228,9 @@ def _scatter(camera: Camera, stamps: Array, r0: Array, c0: Array, keep: Array) -
 
 def expected_image_pixels(
     camera: Camera,
-    x: Float[Array, " n"],
-    y: Float[Array, " n"],
-    electrons: Float[Array, "P n"],
+    x: Float[ArrayLike, " n"],
+    y: Float[ArrayLike, " n"],
+    electrons: Float[ArrayLike, "P n"],
     mask: Array | None = None,
     state: SensorState | None = None,
 ) -> Float[Array, "P ny nx"]:
@@ -244,7 +247,7 @@ def expected_image_pixels(
 def expected_image(
     camera: Camera,
     field: StarField,
-    attitude: Float[Array, "3 3"],
+    attitude: Float[ArrayLike, "3 3"],
     state: SensorState | None = None,
 ) -> Float[Array, "P ny nx"]:
     """Noiseless mean photo-electron image [e⁻] of ``field`` at ``attitude``
@@ -255,7 +258,7 @@ def expected_image(
 
 
 def sample_electrons(
-    camera: Camera, state: SensorState, signal_e: Float[Array, "P ny nx"], key: jax.Array
+    camera: Camera, state: SensorState, signal_e: Float[ArrayLike, "P ny nx"], key: jax.Array
 ) -> Float[Array, "P ny nx"]:
     """Electrons at the pixel output (Eq. B.12 with noise), ``(P, ny, nx)``:
     Poisson(a_ij (signal + sky t) + c_ij t) (Eq. B.7, B.11), pixel non-linearity
@@ -276,7 +279,7 @@ def sample_electrons(
 
 
 def digitise(
-    camera: Camera, state: SensorState, electrons: Float[Array, "..."]
+    camera: Camera, state: SensorState, electrons: Float[ArrayLike, "..."]
 ) -> Float[Array, "..."]:
     """ADC (B.2.8): analog level = bias + e⁻ · gain · 2^bits/range [ADU]; the code is the
     rounded level plus the fixed transfer error of its nominal code, clipped to
@@ -318,7 +321,7 @@ def _render(camera, field, attitude, key, state):
 def render(
     camera: Camera,
     field: StarField,
-    attitude: Float[Array, "3 3"],
+    attitude: ArrayLike,  # (3, 3): checked by _check_attitude
     key: jax.Array,
     state: SensorState | None = None,
 ) -> tuple[Frame, RenderTruth]:
@@ -347,12 +350,12 @@ def _render_pixels(camera, x, y, electrons, mask, key, state):
 
 def render_pixels(
     camera: Camera,
-    x: Float[Array, " n"],
-    y: Float[Array, " n"],
-    v_mag: Float[Array, " n"],
+    x: Float[ArrayLike, " n"],
+    y: Float[ArrayLike, " n"],
+    v_mag: Float[ArrayLike, " n"],
     key: jax.Array,
     state: SensorState,
-    temperature: Float[Array, " n"] | None = None,
+    temperature: Float[ArrayLike, " n"] | None = None,
     mask: Array | None = None,
 ) -> Frame:
     """Render stars given directly in pixel coordinates (x, y) [px] with magnitudes V

@@ -25,7 +25,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 from jax import lax
-from jaxtyping import Array, Bool, Int
+from jaxtyping import Array, ArrayLike, Bool, Int
 
 _OFFSETS = tuple((dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0))
 
@@ -56,7 +56,7 @@ class LitPixels(NamedTuple):
 
 
 def compact_indices(
-    flags: Bool[Array, " n"], size: int, chunk: int = 32
+    flags: Bool[ArrayLike, " n"], size: int, chunk: int = 32
 ) -> tuple[Int[Array, " size"], Int[Array, ""]]:
     """Indices of the true entries of a 1-D boolean array, ascending, padded with ``n`` to
     ``size`` (as ``jnp.nonzero(flags, size=size, fill_value=n)``), and the number of true entries
@@ -84,7 +84,7 @@ def compact_indices(
     return jnp.where(k < total, c * chunk + within, n).astype(jnp.int32), total
 
 
-def lit_pixel_components(mask: Bool[Array, "h w"], max_pixels: int) -> LitPixels:
+def lit_pixel_components(mask: Bool[ArrayLike, "h w"], max_pixels: int) -> LitPixels:
     """Compact the lit pixels of ``mask`` and label their 8-connected components.
 
     Args:
@@ -147,7 +147,10 @@ class Labels(NamedTuple):
     iterations: Int[Array, "..."]
 
 
-def label_components(mask: Bool[Array, "... h w"], max_pixels: int | None = None) -> Labels:
+def label_components(
+    mask: ArrayLike,  # boolean (..., h, w): checked in the body (Raises)
+    max_pixels: int | None = None,
+) -> Labels:
     """8-connected component labels of a boolean mask (or a batch of masks), in JAX.
 
     The partition is the one of ``scipy.ndimage.label(mask, structure=np.ones((3, 3)))``; the
@@ -180,7 +183,7 @@ def label_components(mask: Bool[Array, "... h w"], max_pixels: int | None = None
     return fn(mask.astype(bool), cap)
 
 
-def _labels_one(mask: Bool[Array, "h w"], cap: int) -> Labels:
+def _labels_one(mask: Bool[ArrayLike, "h w"], cap: int) -> Labels:
     h, w = mask.shape
     lit = lit_pixel_components(mask, cap)
     root = jnp.where(lit.valid, lit.index[jnp.where(lit.valid, lit.label, 0)], -1)

@@ -78,7 +78,7 @@ class SolverDatabase:
     def max_sep_deg(self) -> float:
         return diagonal_deg(self.fov_hi_deg, self.aspect) * DIAGONAL_MARGIN
 
-    def neighbours(self, star: int) -> tuple[np.ndarray, np.ndarray]:
+    def neighbours(self, star: int | np.integer) -> tuple[np.ndarray, np.ndarray]:
         """(neighbour stars, θ [rad]) of pattern star ``star``, θ ascending."""
         a, b = self.nbr_ptr[star], self.nbr_ptr[star + 1]
         return self.nbr_star[a:b], self.nbr_theta[a:b]

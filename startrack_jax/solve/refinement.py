@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from ..attitude import rotation_matrix
 from ..projection import CameraGeometry, pixel_to_vector
@@ -39,7 +39,7 @@ class Refined(eqx.Module):
     rmse_arcsec: Float[Array, ""]
 
 
-def rotation(phi: Float[Array, "3"]) -> Float[Array, "3 3"]:
+def rotation(phi: Float[ArrayLike, "3"]) -> Float[Array, "3 3"]:
     """exp(−[φ]×) (``attitude.rotation_matrix`` of −φ)."""
     return rotation_matrix(-phi)
 
@@ -51,11 +51,11 @@ def _model(params, width, height, f0):
 
 @functools.partial(jax.jit, static_argnames=("width", "height", "fit_k1", "fit_k2"))
 def refine(
-    attitude: Float[Array, "3 3"],
+    attitude: Float[ArrayLike, "3 3"],
     focal_px: Array,
-    xy: Float[Array, "n 2"],
-    catalog_vectors: Float[Array, "n 3"],
-    weights: Float[Array, " n"],
+    xy: Float[ArrayLike, "n 2"],
+    catalog_vectors: Float[ArrayLike, "n 3"],
+    weights: Float[ArrayLike, " n"],
     *,
     width: int,
     height: int,

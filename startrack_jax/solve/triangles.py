@@ -52,7 +52,7 @@ class Triangles:
         return len(self.I)
 
 
-def ray_angle(pa: np.ndarray, pb: np.ndarray, f: np.ndarray) -> np.ndarray:
+def ray_angle(pa: np.ndarray, pb: np.ndarray, f: float | np.ndarray) -> float | np.ndarray:
     """θ [rad] between the rays of centred pixel positions ``pa``, ``pb`` (..., 2) at focal
     length ``f`` [px] (module docstring)."""
     f2 = f * f

@@ -22,7 +22,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from ..projection import CameraGeometry, pixel_to_vector, project
 from ..starid.false_match import false_match_probability
@@ -34,9 +34,10 @@ class FieldMatch(eqx.Module):
     Attributes:
         attitude: ``(3, 3)``, rows = tracker axes in the catalogue frame.
         match: ``(n,)`` verification-catalogue row matched by each extracted star, −1 none.
-        n_matched: matches k among the tested stars. n_tested: tested stars n.
-        density: catalogue stars per steradian used [sr⁻¹]. probability: false-match
-        probability (with the hypothesis count given).
+        n_matched: matches k among the tested stars.
+        n_tested: tested stars n.
+        density: catalogue stars per steradian used [sr⁻¹].
+        probability: false-match probability (with the hypothesis count given).
     """
 
     attitude: Float[Array, "3 3"]
@@ -77,11 +78,11 @@ def near_catalogue(
 def match_field(
     g: CameraGeometry,
     attitude: Array,
-    xy: Float[Array, "n 2"],
-    mask: Bool[Array, " n"],
-    fixed: Bool[Array, " n"],
-    near_vectors: Float[Array, "C 3"],
-    near_rows: Int[Array, " C"],
+    xy: Float[ArrayLike, "n 2"],
+    mask: Bool[ArrayLike, " n"],
+    fixed: Bool[ArrayLike, " n"],
+    near_vectors: Float[ArrayLike, "C 3"],
+    near_rows: Int[ArrayLike, " C"],
     radius_rad: Array,
     n_trials: Array,
     n_catalogue: int,
@@ -111,13 +112,13 @@ def match_field(
 
 @functools.partial(jax.jit, static_argnames=("width", "height", "n_catalogue"))
 def verify_triangles(
-    xy: Float[Array, "n 2"],
-    mask: Bool[Array, " n"],
-    obs: Int[Array, "3"],
-    attitudes: Float[Array, "T 3 3"],
-    focal_px: Float[Array, " T"],
-    near_vectors: Float[Array, "T C 3"],
-    near_rows: Int[Array, "T C"],
+    xy: Float[ArrayLike, "n 2"],
+    mask: Bool[ArrayLike, " n"],
+    obs: Int[ArrayLike, "3"],
+    attitudes: Float[ArrayLike, "T 3 3"],
+    focal_px: Float[ArrayLike, " T"],
+    near_vectors: Float[ArrayLike, "T C 3"],
+    near_rows: Int[ArrayLike, "T C"],
     radius_px: Array,
     n_trials: Array,
     *,
@@ -141,14 +142,14 @@ def verify_triangles(
 
 @functools.partial(jax.jit, static_argnames=("width", "height", "n_catalogue"))
 def verify_attitude(
-    xy: Float[Array, "n 2"],
-    mask: Bool[Array, " n"],
+    xy: Float[ArrayLike, "n 2"],
+    mask: Bool[ArrayLike, " n"],
     attitude: Array,
     focal_px: Array,
     k1: Array,
     k2: Array,
-    near_vectors: Float[Array, "C 3"],
-    near_rows: Int[Array, " C"],
+    near_vectors: Float[ArrayLike, "C 3"],
+    near_rows: Int[ArrayLike, " C"],
     radius_px: Array,
     n_trials: Array,
     *,

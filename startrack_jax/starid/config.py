@@ -8,6 +8,10 @@ import math
 from dataclasses import dataclass
 from enum import IntEnum
 
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
 ARCSEC = math.pi / (180 * 3600)
 # |triple product| below which a triad counts as collinear (no handedness). A real triad at
 # ≥ 1° separations with 1″ of centroid noise has |b_i·(b_j × b_k)| ≳ 1e-9; rounding gives 1e-16.
@@ -94,6 +98,44 @@ class PyramidConfig:
             colour_tolerances=(0.9, 0.9),
         )
 
+    def switches(self) -> PyramidConfig:
+        """The discrete part, what the batched identifier compiles for: every continuous value
+        replaced by 1.0 (None stays None, the number of colour tolerances stays), so that
+        configs differing only in their tolerances share one compiled program; the values
+        themselves travel as ``Tolerances`` (traced)."""
+        colours = self.colour_tolerances
+        return dataclasses.replace(
+            self,
+            tolerance_arcsec=1.0,
+            magnitude_tolerance=None if self.magnitude_tolerance is None else 1.0,
+            colour_tolerances=None
+            if colours is None
+            else tuple(None if t is None else 1.0 for t in colours),
+            max_false_match=None if self.max_false_match is None else 1.0,
+            min_sep_deg=None if self.min_sep_deg is None else 1.0,
+        )
+
+    def tolerances(self, chance_probability: float) -> Tolerances:
+        """The continuous part as arrays (``switches`` the rest); ``chance_probability`` is
+        ``acceptance.chance_identification_probability`` of the catalogue at this δθ."""
+        colours = tuple(math.nan if t is None else t for t in self.colour_tolerances or ())
+        return Tolerances(
+            pair=jnp.asarray(self.tolerance_arcsec * ARCSEC, jnp.float64),
+            magnitude=jnp.asarray(
+                math.nan if self.magnitude_tolerance is None else self.magnitude_tolerance,
+                jnp.float64,
+            ),
+            colours=jnp.asarray(colours, jnp.float64).reshape(len(colours)),
+            max_false_match=jnp.asarray(
+                math.nan if self.max_false_match is None else self.max_false_match, jnp.float64
+            ),
+            chance_probability=jnp.asarray(chance_probability, jnp.float64),
+            min_sep=jnp.asarray(
+                math.nan if self.min_sep_deg is None else math.radians(self.min_sep_deg),
+                jnp.float64,
+            ),
+        )
+
     def for_noise(self, sigma_arcsec: float, k: float = K_PAIR) -> PyramidConfig:
         """This config with δθ = k √2 σ [″] for scenes whose per-axis centroid noise σ [″] is
         known (``K_PAIR``); the thesis' configs keep their 170″."""
@@ -102,4 +144,26 @@ class PyramidConfig:
         return dataclasses.replace(self, tolerance_arcsec=k * math.sqrt(2) * sigma_arcsec)
 
 
-__all__ = ["ARCSEC", "COLLINEAR", "K_PAIR", "PyramidConfig", "Status"]
+class Tolerances(eqx.Module):
+    """A ``PyramidConfig``'s continuous values as traced scalars (``PyramidConfig.tolerances``):
+    a sweep over any of them compiles the batched identifier once. A value whose switch is off
+    (None in the config) is NaN here and never read.
+
+    Attributes:
+        pair: δθ [rad].
+        magnitude: magnitude-filter tolerance [mag].
+        colours: colour-filter tolerances [mag], ``(len(colour_tolerances),)``.
+        max_false_match: acceptance threshold on the false-match probability.
+        chance_probability: p of one chance match (``acceptance`` module docstring).
+        min_sep: smallest usable separation [rad] (``min_sep_deg``; NaN: the database's).
+    """
+
+    pair: Float[Array, ""]
+    magnitude: Float[Array, ""]
+    colours: Float[Array, " k"]
+    max_false_match: Float[Array, ""]
+    chance_probability: Float[Array, ""]
+    min_sep: Float[Array, ""]
+
+
+__all__ = ["ARCSEC", "COLLINEAR", "K_PAIR", "PyramidConfig", "Status", "Tolerances"]

@@ -38,7 +38,7 @@ class DeviceDatabase(eqx.Module):
         cos_max_sep, cos_min_sep: the database's cosine bounds (pairs have
             cos_max_sep ≤ cos θ ≤ cos_min_sep).
         min_sep: smallest usable separation [rad].
-        tolerance: δθ [″] the table was built for; static.
+        tolerance: the largest δθ [″] the table serves (its bin width); static.
         capacity: neighbours per query (module docstring); static.
     """
 
@@ -93,11 +93,14 @@ def band_capacity(database: PairDatabase, tolerance_arcsec: float) -> int:
 def prepare_database(
     database: PairDatabase, tolerance_arcsec: float = 170.0, capacity: int | None = None
 ) -> DeviceDatabase:
-    """Device arrays and capacity for ``identify`` (which caches this itself).
+    """Device arrays and capacity for ``identify`` (hold on to the result: nothing is cached).
 
     Args:
         database: ``build_database(...)``.
-        tolerance_arcsec: δθ the identifier will be run with [″].
+        tolerance_arcsec: the largest δθ the identifier will be run with [″]. Any smaller δθ
+            gives the outcomes of a database prepared at that δθ (its neighbour queries
+            are then supersets, filtered exactly), only slower per query, unless a
+            ``capacity`` below ``band_capacity`` makes a query overflow.
         capacity: neighbours per query (module docstring); default ``band_capacity``
             (never overflows); smaller values may return ``Status.OVERFLOW``.
     """

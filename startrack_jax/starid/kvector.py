@@ -45,7 +45,7 @@ class KVector:
         """Number of k-vector elements m."""
         return len(self.k)
 
-    def z(self, j) -> np.ndarray:
+    def z(self, j) -> np.ndarray | np.generic:
         """Support function at bin(s) ``j``."""
         return self.a * np.asarray(j, dtype=np.float64) + self.b
 
@@ -77,7 +77,7 @@ def build_kvector(values, size_ratio: float = 1.5) -> KVector:
     return KVector(y, k, float(a), float(b))
 
 
-def kvector_window(kv: KVector, lo, hi) -> tuple[np.ndarray, np.ndarray]:
+def kvector_window(kv: KVector, lo, hi) -> tuple[np.ndarray | np.generic, np.ndarray | np.generic]:
     """The raw k-vector window (outliers kept): index ranges [start, stop) that contain every
     value in [lo, hi] and at most about two bins more at each end. Vectorised over ``lo``,
     ``hi``; an empty interval (lo > hi) gives start = stop."""

@@ -47,7 +47,7 @@ from jaxtyping import Array, Float, Int
 
 from ..attitude import wahba_svd
 from .acceptance import chance_identification_probability
-from .config import COLLINEAR, PyramidConfig, Status
+from .config import COLLINEAR, PyramidConfig, Status, Tolerances
 from .device_database import DeviceDatabase, prepare_database
 from .false_match import binomial_tail
 from .pairs import PairDatabase
@@ -63,21 +63,24 @@ from .pyramid_steps import (
 RUNNING = -1  # loop state: no outcome yet
 
 
-def _identify_scene(db: DeviceDatabase, config: PyramidConfig, chunk: int, v, m, c, mask):
-    """One scene → (ids (n_max,), status, kernels tried, attitude (3, 3), kernel (4,))."""
+def _identify_scene(
+    db: DeviceDatabase, config: PyramidConfig, tol: Tolerances, chunk: int, v, m, c, mask
+):
+    """One scene → (ids (n_max,), status, kernels tried, attitude (3, 3), kernel (4,)).
+    ``config``: the switches (static); ``tol``: their values (traced)."""
     n_max = mask.shape[0]
-    sc, order = compact_scene(db, config, v, m, c, mask)
+    sc, order = compact_scene(db, config, tol, v, m, c, mask)
     n = sc.n
     total = jnp.maximum(n * (n - 1) * (n - 2) // 6, 0)
     limit = total if config.max_kernels is None else jnp.minimum(total, config.max_kernels)
     enhanced = config.kernel_kind == "EPS"
     none_ids = jnp.full(n_max, -1, jnp.int32)
-    p_chance = chance_identification_probability(db.vectors.shape[0], db.tolerance)
+    p_chance = tol.chance_probability
 
     def body(st):
         t, gen, saw_amb, saw_rej, status, local, pyr, prob = st
         i, j, k = kernel_stars(gen)
-        n_all, n_nm, first_all, first_nm, over = triangles(db, config, chunk, sc, i, j, k)
+        n_all, n_nm, first_all, first_nm, over = triangles(db, config, tol, chunk, sc, i, j, k)
         if config.mirror_check_all_triads:
             cnt, tri = n_nm, first_nm
         else:
@@ -90,7 +93,7 @@ def _identify_scene(db: DeviceDatabase, config: PyramidConfig, chunk: int, v, m,
         unique = (cnt == 1) & ~over
 
         def confirmed(_):
-            return confirm(db, config, sc, (i, j, k), tri)
+            return confirm(db, config, tol, sc, (i, j, k), tri)
 
         def skip(_):
             return none_ids, jnp.int32(-1), jnp.zeros((), bool)
@@ -116,7 +119,7 @@ def _identify_scene(db: DeviceDatabase, config: PyramidConfig, chunk: int, v, m,
             saw_rej = saw_rej | ((done3 | done4) & ~proper)
             done3, done4 = done3 & proper, done4 & proper
         if config.max_false_match is not None:
-            accept = p_kernel < config.max_false_match
+            accept = p_kernel < tol.max_false_match
             saw_rej = saw_rej | ((done3 | done4) & ~accept)
             done3, done4 = done3 & accept, done4 & accept
         prob = jnp.where(done3 | done4, p_kernel, prob)
@@ -180,15 +183,23 @@ class Identification(eqx.Module):
     false_match: Float[Array, " B"]
 
 
-# jax.jit, not eqx.filter_jit: the database is a pytree of arrays (its two scalars static) and
-# the switches are hashable, so jax's C++ dispatch applies — a one-scene call measured 0.24 ms
-# through filter_jit's per-call partitioning
-@functools.partial(jax.jit, static_argnums=(1, 2, 7))
+# jax.jit, not eqx.filter_jit: the database and the tolerances are pytrees of arrays (the
+# database's two scalars static) and the switches are hashable, so jax's C++ dispatch applies —
+# a one-scene call measured 0.24 ms through filter_jit's per-call partitioning
+@functools.partial(jax.jit, static_argnums=(1, 3, 8))
 def _identify_batch(
-    db: DeviceDatabase, config: PyramidConfig, chunk: int, v, m, c, mask, vectorise: bool = False
+    db: DeviceDatabase,
+    config: PyramidConfig,
+    tol: Tolerances,
+    chunk: int,
+    v,
+    m,
+    c,
+    mask,
+    vectorise: bool = False,
 ):
     def one(*x):
-        return _identify_scene(db, config, chunk, *x)
+        return _identify_scene(db, config, tol, chunk, *x)
 
     out = jax.vmap(one)(v, m, c, mask) if vectorise else lax.map(lambda x: one(*x), (v, m, c, mask))
     return Identification(*out)
@@ -207,14 +218,18 @@ def identify(
     ``reference.py``'s).
 
     Args:
-        database: the result of ``prepare_database`` (its tolerance must be the config's),
-            or a ``build_database(...)`` result, prepared anew on every call (≈ 0.15 s for
-            Hipparcos-2 at 20°: prepare once for repeated calls; nothing is cached).
+        database: the result of ``prepare_database`` (prepared for a δθ at least the
+            config's: one prepared at the largest δθ of a sweep serves every value, with the
+            same outcomes as one prepared at each), or a ``build_database(...)`` result,
+            prepared anew on every call (≈ 0.15 s for Hipparcos-2 at 20°: prepare once for
+            repeated calls; nothing is cached).
         scenes: ``observe.Scenes`` or anything with vectors ``(B, n, 3)`` (tracker frame),
             magnitudes ``(B, n)``, colours ``(B, n, k)`` and mask ``(B, n)``. An entry with a
             non-finite vector (or magnitude, under the magnitude filter) counts as masked, and
             masked values are never read (``reference`` module docstring).
-        config: the switches (``PyramidConfig``).
+        config: the switches (``PyramidConfig``). Its continuous values (δθ, the magnitude
+            and colour tolerances, ``max_false_match``, ``min_sep_deg``) are traced: configs
+            that differ only in them share one compiled program.
         capacity: band capacity (module docstring); default: never overflows.
         chunk: catalogue pairs per triangle-stream step.
         vectorise: vmap the scenes (every while loop then runs to the batch's longest: the
@@ -224,15 +239,16 @@ def identify(
 
     Raises:
         ValueError: shapes that disagree, more colour tolerances than colour columns, or a
-            prepared database sized for another tolerance.
+            prepared database built for a smaller δθ than the config's.
     """
     if isinstance(database, PairDatabase):
         db = prepare_database(database, config.tolerance_arcsec, capacity)
     else:
         db = database
-        if db.tolerance != config.tolerance_arcsec:
+        if config.tolerance_arcsec > db.tolerance:
             raise ValueError(
-                f"database prepared for δθ = {db.tolerance}″, config has {config.tolerance_arcsec}″"
+                f"database prepared for δθ ≤ {db.tolerance}″, config has "
+                f"{config.tolerance_arcsec}″: prepare it at the largest δθ it is to serve"
             )
     v = typed_array(scenes.vectors, np.float64)
     mask = typed_array(scenes.mask, np.bool_)
@@ -267,7 +283,10 @@ def identify(
         )
     if vectorise is None:
         vectorise = jax.default_backend() != "cpu"
-    common = (db, config, int(chunk))
+    tol = config.tolerances(
+        chance_identification_probability(db.vectors.shape[0], config.tolerance_arcsec)
+    )
+    common = (db, config.switches(), tol, int(chunk))
     out = _identify_batch(*common, v, m, c, mask, bool(vectorise))
     if not config.mirror_test:
         return out

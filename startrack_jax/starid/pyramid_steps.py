@@ -2,7 +2,9 @@
 are laid out for XLA; ``reference.py``'s states the rules): the filters, the PS/EPS kernel
 counter (Figs 5.8–5.9), the compacted scene and its separation bands, the streamed candidate
 triangles of a kernel (§5.2.5, §5.3.4) and the confirming star (§5.2.6). Pure array functions
-of one scene, jit/vmap-able; ``db`` is a ``device_database.DeviceDatabase``.
+of one scene, jit/vmap-able; ``db`` is a ``device_database.DeviceDatabase``, ``config`` the
+switches (``PyramidConfig.switches()``: static) and ``tol`` their values (``Tolerances``:
+traced).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import jax.numpy as jnp
 from jax import lax
 from jaxtyping import Array
 
-from .config import ARCSEC, COLLINEAR, PyramidConfig
+from .config import COLLINEAR, PyramidConfig, Tolerances
 from .device_database import DeviceDatabase, device_kvector_window
 
 BIN_MARGIN = 1e-9  # [rad] widening of a θ-bin query (arccos rounding is ~1e-16 rad)
@@ -99,7 +101,7 @@ class SceneStars:
     c: Array  # (n_max, k)
     n: Array  # ()
     min_sep: Array | float  # [rad]
-    delta: float  # δθ [rad]
+    delta: Array  # δθ [rad]
 
     def band(self, a, b):
         """(θ, usable, lo, hi) of observed pair(s) a–b: the catalogue pairs matching it have
@@ -114,7 +116,7 @@ class SceneStars:
 
 
 def compact_scene(
-    db: DeviceDatabase, config: PyramidConfig, v, m, c, mask
+    db: DeviceDatabase, config: PyramidConfig, tol: Tolerances, v, m, c, mask
 ) -> tuple[SceneStars, Array]:
     # non-finite entries count as masked (reference ``valid_entries``); every masked value is
     # replaced before any arithmetic, so that padding can never poison a sum (0 · NaN = NaN)
@@ -126,8 +128,8 @@ def compact_scene(
     c = jnp.where(mask[:, None], c, 0.0)
     n = jnp.sum(mask, dtype=jnp.int32)
     order = compaction_order(mask)
-    min_sep = db.min_sep if config.min_sep_deg is None else math.radians(config.min_sep_deg)
-    sc = SceneStars(v[order], m[order], c[order], n, min_sep, config.tolerance_arcsec * ARCSEC)
+    min_sep = db.min_sep if config.min_sep_deg is None else tol.min_sep
+    sc = SceneStars(v[order], m[order], c[order], n, min_sep, tol.pair)
     return sc, order
 
 
@@ -140,17 +142,31 @@ def compaction_order(mask: Array) -> Array:
     return jnp.zeros(n_max, jnp.int32).at[slot].set(jnp.arange(n_max, dtype=jnp.int32))
 
 
-def filters(db: DeviceDatabase, config: PyramidConfig, sc: SceneStars, o, star):
+def magnitude_tolerance(config: PyramidConfig, tol: Tolerances):
+    """The magnitude filter's tolerance (traced), None when the filter is off."""
+    return None if config.magnitude_tolerance is None else tol.magnitude
+
+
+def filters(db: DeviceDatabase, config: PyramidConfig, tol: Tolerances, sc: SceneStars, o, star):
     """Magnitude and colour filters (§5.3.6–5.3.7) of scene star o against catalogue star(s)
     ``star``."""
-    ok = passes(sc.m[o], db.magnitudes[star], config.magnitude_tolerance)
-    for col, tol in enumerate(config.colour_tolerances or ()):
-        if tol is not None:
-            ok &= passes(sc.c[o, col], db.colours[star, col], tol)
+    ok = passes(sc.m[o], db.magnitudes[star], magnitude_tolerance(config, tol))
+    for col, on in enumerate(config.colour_tolerances or ()):
+        if on is not None:
+            ok &= passes(sc.c[o, col], db.colours[star, col], tol.colours[col])
     return ok
 
 
-def triangles(db: DeviceDatabase, config: PyramidConfig, chunk: int, sc: SceneStars, i, j, k):
+def triangles(
+    db: DeviceDatabase,
+    config: PyramidConfig,
+    tol: Tolerances,
+    chunk: int,
+    sc: SceneStars,
+    i,
+    j,
+    k,
+):
     """Candidate triangles of kernel (i, j, k): counts without and with the mirror test, the
     first of each as catalogue stars of (i, j, k), and the overflow flag (module docstring)."""
     # sides ij, ik, jk; stream the one with the smallest window: base (p, q), third r, with
@@ -200,9 +216,9 @@ def triangles(db: DeviceDatabase, config: PyramidConfig, chunk: int, sc: SceneSt
         bp, bq = big_p[owner], big_q[owner]
         ok &= (c_pr >= lo_pr) & (c_pr <= hi_pr) & is_pair(db, bq, big_r, lo_qr, hi_qr)
         ok &= (
-            filters(db, config, sc, p, bp)
-            & filters(db, config, sc, q, bq)
-            & filters(db, config, sc, r, big_r)
+            filters(db, config, tol, sc, p, bp)
+            & filters(db, config, tol, sc, q, bq)
+            & filters(db, config, tol, sc, r, big_r)
         )
         big_i = jnp.where(pick == 2, big_r, bp)  # (I, J, K) from (P, Q, R), per side
         big_j = jnp.where(pick == 0, bq, jnp.where(pick == 1, big_r, bp))
@@ -252,7 +268,9 @@ def triangles(db: DeviceDatabase, config: PyramidConfig, chunk: int, sc: SceneSt
     return n_all, n_nm, first_all[perm], first_nm[perm], over
 
 
-def confirm(db: DeviceDatabase, config: PyramidConfig, sc: SceneStars, kernel, tri):
+def confirm(
+    db: DeviceDatabase, config: PyramidConfig, tol: Tolerances, sc: SceneStars, kernel, tri
+):
     """Steps 6–7 of the reference: every other star's unique candidate against the triad.
     Returns (local ids (n_max,), confirmation star or −1, overflow)."""
     n_max = sc.m.shape[0]
@@ -272,7 +290,7 @@ def confirm(db: DeviceDatabase, config: PyramidConfig, sc: SceneStars, kernel, t
     ok = (lanes < count[:, None]) & (c_ir >= lo_i[:, None]) & (c_ir <= hi_i[:, None])
     ok &= is_pair(db, big_j, cand, lo_j[:, None], hi_j[:, None])
     ok &= is_pair(db, big_k, cand, lo_k[:, None], hi_k[:, None])
-    ok &= passes(sc.m[:, None], db.magnitudes[cand], config.magnitude_tolerance)
+    ok &= passes(sc.m[:, None], db.magnitudes[cand], magnitude_tolerance(config, tol))
     unique = jnp.sum(ok, axis=1) == 1
     pick = jnp.take_along_axis(cand, jnp.argmax(ok, axis=1)[:, None], 1)[:, 0]
     found = jnp.where(unique, pick, -1).astype(jnp.int32)

@@ -140,7 +140,9 @@ def handedness(triple):
     return np.where(np.abs(triple) < COLLINEAR, 0.0, np.sign(triple))
 
 
-def _passes(obs: np.ndarray, cat: np.ndarray, tol: float | None) -> np.ndarray:
+def _passes(
+    obs: np.ndarray | np.generic, cat: np.ndarray | np.generic, tol: float | None
+) -> np.ndarray:
     """Open-interval filter |obs − cat| < tol, NaN passing; broadcast."""
     if tol is None:
         return np.ones(np.broadcast_shapes(np.shape(obs), np.shape(cat)), bool)

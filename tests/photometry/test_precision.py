@@ -6,7 +6,7 @@ import pytest
 
 import bound
 import photometry as ph
-from tests.photometry.typecheck import is_checked
+from tests.typecheck import is_checked
 
 
 def test_importing_turned_x64_on():
@@ -27,7 +27,10 @@ def test_turning_x64_off_afterwards_is_a_clear_error():
 
 def test_annotations_are_checked_in_this_suite():
     if not is_checked(ph.spectral_exitance):
-        pytest.skip("photometry was imported before tests/photometry/conftest.py ran")
+        pytest.skip("photometry was imported before tests/conftest.py ran")
     assert is_checked(bound.attitude_fisher)
+    from startrack_jax import observe
+
+    assert is_checked(observe.simulate)
     with pytest.raises(TypeError, match="unit_vectors"):
         bound.attitude_fisher(np.ones((4, 2)), np.ones(4))  # "n 3" is checked

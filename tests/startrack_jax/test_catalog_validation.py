@@ -87,14 +87,15 @@ def test_number_blank_is_nan(text):
 def test_number_property(text):
     """number() returns a finite float equal to float(text) for a plain decimal, NaN for a
     blank, and raises RecordError for everything else."""
-    plain = re.fullmatch(r"\s*[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?\s*", text)
+    pad = "[ \t\r\n]*"  # fixed_width.PADDING: a control character is not padding
+    plain = re.fullmatch(pad + r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?" + pad, text)
     try:
         value = number(text, "x")
     except RecordError:
         assert not plain or not math.isfinite(float(text))
         return
     if math.isnan(value):
-        assert text.strip() in ("", "\\N")
+        assert text.strip(" \t\r\n") in ("", "\\N")
     else:
         assert plain and math.isfinite(value) and value == float(text)
 

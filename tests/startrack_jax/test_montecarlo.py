@@ -26,6 +26,7 @@ from startrack_jax import presets
 from startrack_jax.presets import thesis_setup
 from startrack_jax.starid.config import PyramidConfig, Status
 from startrack_jax.starid.reference import identify_reference
+from tests.typecheck import unchecked
 
 SEED = 20170727
 
@@ -255,11 +256,11 @@ def test_tampered_chunk_stops_the_run_naming_it(setup, tmp_path):
 def test_run_arguments_are_integers(setup, kwargs):
     args = dict(n_scenes=10, seed=SEED, chunk=10) | kwargs
     with pytest.raises(ValueError, match="must be an integer"):
-        mc.run_monte_carlo(setup, progress=False, **args)
+        unchecked(mc.run_monte_carlo)(setup, progress=False, **args)
 
 
 def test_plan_covers_without_overlap():
-    on_disk = {k: f"{k}" for k in [(0, 50), (50, 100), (100, 300), (120, 170)]}
+    on_disk = {k: Path(f"{k}") for k in [(0, 50), (50, 100), (100, 300), (120, 170)]}
     plan = mc._plan(on_disk, 250, 100)  # (100, 300) ends past 250: not used
     assert [(s, e) for s, e, _ in plan] == [
         (0, 50),

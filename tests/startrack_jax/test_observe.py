@@ -6,6 +6,7 @@ import pytest
 from startrack_jax import observe as ob
 from startrack_jax.attitude import attitude_error, random_rotations
 from startrack_jax.catalog import load_hipparcos2
+from tests.typecheck import unchecked
 
 from .observe_oracle import simulate_reference
 
@@ -170,7 +171,7 @@ def test_attitude_error_exact_and_first_order_agree_for_small_angles():
 )
 def test_simulate_checks_its_integers_before_building_anything(index, kwargs, match):
     with pytest.raises(ValueError, match=match):
-        ob.simulate(index, ob.ObservationConfig(), jax.random.PRNGKey(0), **kwargs)
+        unchecked(ob.simulate)(index, ob.ObservationConfig(), jax.random.PRNGKey(0), **kwargs)
 
 
 def test_simulate_accepts_numpy_integers(index):

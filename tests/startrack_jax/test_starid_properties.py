@@ -37,6 +37,13 @@ def database():
     return build_database(table.select(table.magnitude("V") <= 4.0), FOV)
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _database_built_before_any_strategy_runs():
+    # built outside hypothesis' strategies: the type-checked build (tests/typecheck.py) must
+    # not run inside one, where hypothesis watches the ``random`` module's state
+    database()
+
+
 def _batch(vec, mag, col, mask):
     return SimpleNamespace(vectors=vec, magnitudes=mag, colours=col, mask=mask)
 

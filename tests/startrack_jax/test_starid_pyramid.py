@@ -300,7 +300,7 @@ def test_a_forced_overflow_is_reported_never_truncated(magnitude_setup):
     np.testing.assert_array_equal(out["status"][keep], ref.status[keep])
 
 
-def test_prepared_database_must_match_the_tolerance(magnitude_setup):
+def test_prepared_database_must_cover_the_tolerance(magnitude_setup):
     dd = prepare_database(magnitude_setup.database, 100.0)
     scenes, _ = _scenes(magnitude_setup, 4, 1)
     with pytest.raises(ValueError, match="prepared for"):

@@ -1,3 +1,0 @@
-from tests.photometry.typecheck import install
-
-install()
