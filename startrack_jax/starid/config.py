@@ -9,8 +9,8 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import equinox as eqx
-import jax.numpy as jnp
-from jaxtyping import Array, Float
+import numpy as np
+from jaxtyping import ArrayLike, Float
 
 ARCSEC = math.pi / (180 * 3600)
 # |triple product| below which a triad counts as collinear (no handedness). A real triad at
@@ -118,22 +118,18 @@ class PyramidConfig:
     def tolerances(self, chance_probability: float) -> Tolerances:
         """The continuous part as arrays (``switches`` the rest); ``chance_probability`` is
         ``acceptance.chance_identification_probability`` of the catalogue at this δθ."""
-        colours = tuple(math.nan if t is None else t for t in self.colour_tolerances or ())
+        colours = [math.nan if t is None else t for t in self.colour_tolerances or ()]
+        optional = (
+            self.magnitude_tolerance,
+            self.max_false_match,
+            None if self.min_sep_deg is None else math.radians(self.min_sep_deg),
+        )
+        magnitude, max_false_match, min_sep = (math.nan if x is None else x for x in optional)
+        # numpy, not jnp: no device transfer per call (the jitted call moves them with its
+        # other arguments; a one-scene identify is latency-bound)
+        values = (self.tolerance_arcsec * ARCSEC, magnitude, colours, max_false_match)
         return Tolerances(
-            pair=jnp.asarray(self.tolerance_arcsec * ARCSEC, jnp.float64),
-            magnitude=jnp.asarray(
-                math.nan if self.magnitude_tolerance is None else self.magnitude_tolerance,
-                jnp.float64,
-            ),
-            colours=jnp.asarray(colours, jnp.float64).reshape(len(colours)),
-            max_false_match=jnp.asarray(
-                math.nan if self.max_false_match is None else self.max_false_match, jnp.float64
-            ),
-            chance_probability=jnp.asarray(chance_probability, jnp.float64),
-            min_sep=jnp.asarray(
-                math.nan if self.min_sep_deg is None else math.radians(self.min_sep_deg),
-                jnp.float64,
-            ),
+            *(np.asarray(x, np.float64) for x in values + (chance_probability, min_sep))
         )
 
     def for_noise(self, sigma_arcsec: float, k: float = K_PAIR) -> PyramidConfig:
@@ -158,12 +154,12 @@ class Tolerances(eqx.Module):
         min_sep: smallest usable separation [rad] (``min_sep_deg``; NaN: the database's).
     """
 
-    pair: Float[Array, ""]
-    magnitude: Float[Array, ""]
-    colours: Float[Array, " k"]
-    max_false_match: Float[Array, ""]
-    chance_probability: Float[Array, ""]
-    min_sep: Float[Array, ""]
+    pair: Float[ArrayLike, ""]
+    magnitude: Float[ArrayLike, ""]
+    colours: Float[ArrayLike, " k"]
+    max_false_match: Float[ArrayLike, ""]
+    chance_probability: Float[ArrayLike, ""]
+    min_sep: Float[ArrayLike, ""]
 
 
 __all__ = ["ARCSEC", "COLLINEAR", "K_PAIR", "PyramidConfig", "Status", "Tolerances"]
