@@ -16,14 +16,18 @@ from jax import numpy as jnp
 from jaxtyping import Array, ArrayLike, Float, Int
 
 
-def face_point(face: int, u: float, v: float) -> np.ndarray:
-    """Unit vector of face coordinates (u, v) ∈ [−1, 1]² on ``face`` (module docstring)."""
+def face_point(
+    face: int, u: Float[ArrayLike, "*shape"], v: Float[ArrayLike, "*shape"]
+) -> Float[np.ndarray, "*shape 3"]:
+    """Unit vectors of face coordinates (u, v) ∈ [−1, 1]² on ``face`` (module docstring);
+    numpy, any matching shapes of ``u`` and ``v``."""
+    u, v = np.broadcast_arrays(np.asarray(u, dtype=float), np.asarray(v, dtype=float))
     axis, sign = face // 2, 1.0 if face % 2 == 0 else -1.0
-    p = np.empty(3)
-    p[axis] = sign
     others = [i for i in range(3) if i != axis]
-    p[others[0]], p[others[1]] = u, v
-    return p / np.linalg.norm(p)
+    p = np.empty(u.shape + (3,))
+    p[..., axis] = sign
+    p[..., others[0]], p[..., others[1]] = u, v
+    return p / np.sqrt(p[..., None, :] @ p[..., None])[..., 0]  # rounds as np.linalg.norm(p)
 
 
 def cube_cells(grid: int) -> tuple[np.ndarray, np.ndarray]:
@@ -31,17 +35,18 @@ def cube_cells(grid: int) -> tuple[np.ndarray, np.ndarray]:
     corner, ``(6 grid²,)``) of the cells, in index order."""
     edges = np.linspace(-1, 1, grid + 1)
     mid = 0.5 * (edges[1:] + edges[:-1])
+    a, b = np.meshgrid(np.arange(grid), np.arange(grid), indexing="ij")  # index a · grid + b
     centres, radii = [], []
     for face in range(6):
-        for a in range(grid):
-            for b in range(grid):
-                c = face_point(face, mid[a], mid[b])
-                corners = [
-                    face_point(face, edges[a + i], edges[b + j]) for i in (0, 1) for j in (0, 1)
-                ]
-                centres.append(c)
-                radii.append(max(np.arccos(np.clip(c @ k, -1, 1)) for k in corners))
-    return np.array(centres), np.array(radii)
+        c = face_point(face, mid[a], mid[b])  # (grid, grid, 3)
+        corners = [face_point(face, edges[a + i], edges[b + j]) for i in (0, 1) for j in (0, 1)]
+        # c · k as a stack of 1 × 3 @ 3 × 1 products (rounds as the dot of two vectors)
+        angles = [
+            np.arccos(np.clip((c[..., None, :] @ k[..., None])[..., 0, 0], -1, 1)) for k in corners
+        ]
+        centres.append(c.reshape(-1, 3))
+        radii.append(np.max(angles, axis=0).reshape(-1))
+    return np.concatenate(centres), np.concatenate(radii)
 
 
 def cell_of(direction: Float[ArrayLike, "3"], grid: int) -> Int[Array, ""]:

@@ -7,6 +7,8 @@
 # notebooks' kernels and the CLI's subprocesses inherit the worker's core.
 import os
 
+import pytest
+
 from tests.typecheck import install
 
 install()  # jaxtyping + beartype checks on every annotated call (tests/typecheck.py)
@@ -19,3 +21,39 @@ if os.environ.get("PYTEST_XDIST_WORKER", "").startswith("gw"):
     pin_to_one_core(int(os.environ["PYTEST_XDIST_WORKER"][2:]))
 
 jax.config.update("jax_enable_x64", True)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def shared_compilation_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """One jax compilation cache for the whole run: a program one worker compiled is read, not
+    compiled again, by the others (and by the notebooks' kernels and the CLI's subprocesses,
+    through the environment). It lives in this run's pytest temporary folder (shared by the
+    xdist workers, removed by pytest's retention of old runs), so every run starts empty: no
+    result depends on an earlier run. A size limit turns on jax's file lock, which makes
+    concurrent reads and writes safe; only programs that took ≥ 0.1 s to compile are stored.
+    ``STARTRACK_TEST_COMPILE_CACHE=0`` turns it off (to time the suite without it)."""
+    if os.environ.get("STARTRACK_TEST_COMPILE_CACHE", "1") == "0":
+        return
+    base = tmp_path_factory.getbasetemp()
+    run = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    path = str(run / "jax-compilation-cache")
+    settings = {
+        "jax_compilation_cache_dir": path,
+        "jax_persistent_cache_min_compile_time_secs": 0.1,
+        "jax_compilation_cache_max_size": 4 * 2**30,
+    }
+    for name, value in settings.items():
+        jax.config.update(name, value)
+        os.environ[name.upper()] = str(value)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """``--dist loadgroup`` (pyproject's addopts) sends a group to one worker: a test file is one
+    group (its module fixtures are built once), except that each case of a test marked
+    ``spread`` is a group of its own (the quick experiments: long, independent, 40 of them).
+    Runs before xdist's own hook, which reads the groups."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            group = item.nodeid if item.get_closest_marker("spread") else item.nodeid.split("::")[0]
+            item.add_marker(pytest.mark.xdist_group(str(group)))

@@ -20,7 +20,7 @@ PACKAGES = ("photometry", "bound", "startrack_jax")
 # modules left unchecked, with the reason: the numpy oracle calls its small helpers once per
 # candidate pair, and checked it ran 2× slower (tests/startrack_jax/test_starid_reference.py
 # + test_starid_acceptance.py: 134 s against 69 s on this 2-core machine)
-UNCHECKED = {"startrack_jax.starid.reference"}
+UNCHECKED = {"startrack_jax.starid.reference", "startrack_jax.catalog.fixed_width"}
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -1,8 +1,11 @@
 """Camera models for the pixel-level image simulation (thesis §4.4, §3.6.2, app. B.2).
 
-A ``Camera`` is static configuration: geometry, optics, PSF, detector noise parameters and an
-ADC, plus one small array, the photometric response table (photo-electrons per second per m² of
-aperture for a V = 0 star, versus black-body temperature, per image plane). Everything a frame
+A ``Camera`` is the configuration of geometry, optics, PSF, detector noise and an ADC, plus one
+small array, the photometric response table (photo-electrons per second per m² of aperture for
+a V = 0 star, versus black-body temperature, per image plane). Only what fixes shapes or code
+paths is static (pixel counts, planes, stamp, ADC bits, spectral model); every continuous
+parameter is a float64 scalar leaf, traced by the jit-compiled renderers, so a sweep of exposure,
+read noise, focal length or any other value compiles once. Everything a frame
 needs that is *random but fixed* for a device (dark-current map, pixel and column offsets, PRNU,
 ADC non-linearity table) lives in a ``SensorState`` drawn once from a key (``sensor_state``), so
 a series of frames shares it.
@@ -43,6 +46,15 @@ from photometry.synthetic import system_magnitudes
 Y_GRID = np.linspace(0.2, 5.0, 97)
 WAVELENGTH_GRID_M = np.arange(300.0, 1100.0 + 0.25, 0.5) * NANOMETRE  # response integrals
 SUN_TEMPERATURE_K = 5772.0  # IAU 2015 nominal T_eff: the default for stars without a colour
+
+
+def _traced_scalar(value):
+    """A Python or numpy real number becomes a float64 numpy scalar (still a ``float``, so host
+    arithmetic and ``math`` work), which ``eqx.filter_jit`` traces instead of baking in; arrays
+    and tracers pass unchanged (a Camera built inside a traced function keeps its tracers)."""
+    if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
+        return np.float64(value)
+    return value
 
 
 class Camera(eqx.Module):
@@ -86,30 +98,30 @@ class Camera(eqx.Module):
     stamp: int = eqx.field(static=True)
     adc_bits: int = eqx.field(static=True)
     spectral_model: str = eqx.field(static=True)
-    pitch_m: float
-    focal_length_m: float
+    pitch_m: float = eqx.field(converter=_traced_scalar)
+    focal_length_m: float = eqx.field(converter=_traced_scalar)
     psf_sigma_px: Float[Array, " P"]
-    fill_factor: float
-    aperture_m2: float
-    transmittance: float
-    exposure_s: float
-    dark_current_e_s: float
-    dark_log_sigma: float
-    read_noise_e: float
-    pixel_fpn_e: float
-    column_fpn_e: float
-    prnu: float
-    full_well_e: float
-    pixel_nonlinearity: float
+    fill_factor: float = eqx.field(converter=_traced_scalar)
+    aperture_m2: float = eqx.field(converter=_traced_scalar)
+    transmittance: float = eqx.field(converter=_traced_scalar)
+    exposure_s: float = eqx.field(converter=_traced_scalar)
+    dark_current_e_s: float = eqx.field(converter=_traced_scalar)
+    dark_log_sigma: float = eqx.field(converter=_traced_scalar)
+    read_noise_e: float = eqx.field(converter=_traced_scalar)
+    pixel_fpn_e: float = eqx.field(converter=_traced_scalar)
+    column_fpn_e: float = eqx.field(converter=_traced_scalar)
+    prnu: float = eqx.field(converter=_traced_scalar)
+    full_well_e: float = eqx.field(converter=_traced_scalar)
+    pixel_nonlinearity: float = eqx.field(converter=_traced_scalar)
     sky_e_s: Float[Array, " P"]
-    adc_range_v: float
-    adc_bias_adu: float
-    conversion_gain_v_e: float
-    adc_nonlinearity_adu: float
+    adc_range_v: float = eqx.field(converter=_traced_scalar)
+    adc_bias_adu: float = eqx.field(converter=_traced_scalar)
+    conversion_gain_v_e: float = eqx.field(converter=_traced_scalar)
+    adc_nonlinearity_adu: float = eqx.field(converter=_traced_scalar)
     log10_rate_v0: Float[Array, "P K"]
 
     def __check_init__(self) -> None:
-        def need(ok: bool, msg: str) -> None:
+        def need(ok: bool | np.bool_, msg: str) -> None:
             if not ok:
                 raise ValueError(msg)
 
@@ -178,12 +190,12 @@ class Camera(eqx.Module):
         return len(self.planes)
 
     @property
-    def adu_per_volt(self) -> float:
+    def adu_per_volt(self) -> float | Array:
         """ADC levels per volt: 2^bits / range."""
         return 2.0**self.adc_bits / self.adc_range_v
 
     @property
-    def electrons_per_adu(self) -> float:
+    def electrons_per_adu(self) -> float | Array:
         """Photo-electrons per ADU: 1 / (conversion gain · ADU per volt) (171.3 for §4.4)."""
         return 1.0 / (self.conversion_gain_v_e * self.adu_per_volt)
 
@@ -192,7 +204,7 @@ class Camera(eqx.Module):
         return 2**self.adc_bits - 1
 
     @property
-    def pixel_angle_rad(self) -> float:
+    def pixel_angle_rad(self) -> float | Array:
         """Angle subtended by the central pixel [rad]."""
         return self.pitch_m / self.focal_length_m
 

@@ -25,8 +25,6 @@ monochrome sensor), which the processing kernels accept as a batch.
 
 from __future__ import annotations
 
-import math
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -183,7 +181,7 @@ def pixel_fractions(
 ) -> Float[Array, "P n S"]:
     """Fraction of a star's light on the active width of pixels ``first … first + S − 1`` along
     one axis, per plane: Φ((j + h − c)/σ) − Φ((j − h − c)/σ), h = √fill/2 [px]."""
-    h = 0.5 * math.sqrt(camera.fill_factor)
+    h = 0.5 * jnp.sqrt(camera.fill_factor)
     j = (first[:, None] + jnp.arange(camera.stamp)[None, :]).astype(float)
     d = j[None] - jnp.asarray(centre)[None, :, None]
     s = camera.psf_sigma_px[:, None, None]

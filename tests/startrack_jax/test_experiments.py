@@ -21,6 +21,7 @@ def test_there_are_experiments():
     assert len(EXPERIMENTS) >= 7
 
 
+@pytest.mark.spread
 @pytest.mark.parametrize("path", EXPERIMENTS, ids=lambda p: p.stem)
 def test_experiment_runs_quick(path, tmp_path, capsys):
     out = run_experiment(path, quick=True, out=tmp_path)

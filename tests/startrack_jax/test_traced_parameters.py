@@ -1,13 +1,15 @@
 """Continuous parameters are traced: a sweep over them compiles once, with the outcomes of
 separate runs (issue 14, item 2): the simulator's FOV, m_offset and centroid-noise scale, the
-identifier's δθ, magnitude and colour tolerances and acceptance threshold (the tracker's
-``TrackingConfig`` is checked in ``test_tracking.py``)."""
+identifier's δθ, magnitude and colour tolerances and acceptance threshold, and the pixel-level
+camera's continuous parameters (the tracker's ``TrackingConfig`` is checked in
+``test_tracking.py``)."""
 
 from __future__ import annotations
 
 import dataclasses
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -15,6 +17,9 @@ from startrack_jax import observe as ob
 from startrack_jax.catalog import load_hipparcos2
 from startrack_jax.errors import UsageError
 from startrack_jax.presets import thesis_setup
+from startrack_jax.sensor import camera as cm
+from startrack_jax.sensor import fixed_pattern as fp
+from startrack_jax.sensor import rendering as rd
 from startrack_jax.starid import PyramidConfig, identify, identify_reference, prepare_database
 
 from .compile_count import compiles
@@ -126,3 +131,42 @@ def test_tolerance_sweep_shares_one_database_and_one_compile_with_the_reference_
     assert compiles() == before
     with pytest.raises(ValueError, match="prepared for"):
         identify(prepared, scenes, dataclasses.replace(base, tolerance_arcsec=221.0))
+
+
+def test_camera_parameter_sweep_compiles_the_renderer_once():
+    """Exposure, read noise, fill factor and focal length are traced leaves of ``Camera``:
+    rendering a sweep over them reuses one program, and each value acts as its closed form
+    says (references: the eager kernels, and the pinhole projection in numpy)."""
+    cam = cm.star1000_camera(nx=64, ny=48)
+    state = fp.sensor_state(cam, jax.random.PRNGKey(1))
+    rng = np.random.default_rng(4)
+    xy = rng.uniform(-0.004, 0.004, (6, 2))  # tangent-plane offsets: well inside the frame
+    vectors = np.column_stack([xy, np.ones(6)]) / np.linalg.norm(
+        np.column_stack([xy, np.ones(6)]), axis=1, keepdims=True
+    )
+    field = rd.StarField.from_arrays(vectors, rng.uniform(2.0, 5.0, 6))
+    key = jax.random.PRNGKey(2)
+    rd.render(cam, field, jnp.eye(3), key, state)  # compiles
+    before = compiles()
+    sweep = [
+        dict(exposure_s=t, read_noise_e=r, fill_factor=f, focal_length_m=cam.focal_length_m * s)
+        for t, r, f, s in [(0.05, 5.0, 0.5, 0.9), (0.1, 20.0, 0.7, 1.0), (0.4, 60.0, 1.0, 1.1)]
+    ]
+    out = [rd.render(dataclasses.replace(cam, **kw), field, jnp.eye(3), key, state) for kw in sweep]
+    assert compiles() == before
+    for kw, (frame, truth) in zip(sweep, out):
+        c = dataclasses.replace(cam, **kw)
+        # pinhole: x = (nx − 1)/2 + (f/p) v_x/v_z (numpy, float64 rounding of three operations)
+        f_px = kw["focal_length_m"] / cam.pitch_m
+        np.testing.assert_allclose(
+            np.asarray(truth.x), (cam.nx - 1) / 2 + f_px * vectors[:, 0] / vectors[:, 2], rtol=1e-14
+        )
+        # the traced program's frame is the eager kernels' at this camera's values: the mean
+        # image to float64 rounding, the ADU codes exactly (same key; a code could differ only
+        # if a level fell within ~1e-12 ADU of a rounding edge)
+        eager = rd.expected_image(c, field, jnp.eye(3), state)
+        np.testing.assert_allclose(
+            np.asarray(frame.expected), np.asarray(eager) / np.asarray(state.gain), rtol=1e-12
+        )
+        adu = rd.digitise(c, state, rd.sample_electrons(c, state, frame.expected, key))
+        np.testing.assert_array_equal(np.asarray(frame.adu), np.asarray(adu))
