@@ -19,7 +19,10 @@ from beartype import BeartypeConf, BeartypeStrategy, beartype
 PACKAGES = ("photometry", "bound", "startrack_jax")
 # modules left unchecked, with the reason: the numpy oracle calls its small helpers once per
 # candidate pair, and checked it ran 2× slower (tests/startrack_jax/test_starid_reference.py
-# + test_starid_acceptance.py: 134 s against 69 s on this 2-core machine)
+# + test_starid_acceptance.py: 134 s against 69 s on this 2-core machine); the fixed-width
+# field parsers run once per field of every catalogue record (1.5 M calls per Hipparcos-2
+# load), and checked a solver database build took 30 s against 2.0 s unchecked (2.6 s with
+# only these two modules exempt)
 UNCHECKED = {"startrack_jax.starid.reference", "startrack_jax.catalog.fixed_width"}
 ROOT = Path(__file__).resolve().parents[1]
 
