@@ -237,6 +237,10 @@ def identify(
             vmapped scenes measured 2–10× slower); default: vmap unless the default backend
             is the CPU. Outcomes are identical either way (tested).
 
+    A batch of B scenes runs padded with empty scenes to the next power of two and the
+    outputs are cut back to B, so batches of every size share one compiled program per power
+    of two; the outcomes do not depend on the padding (each scene is identified on its own).
+
     Raises:
         ValueError: shapes that disagree, more colour tolerances than colour columns, or a
             prepared database built for a smaller δθ than the config's.
@@ -286,18 +290,38 @@ def identify(
     tol = config.tolerances(
         chance_identification_probability(db.vectors.shape[0], config.tolerance_arcsec)
     )
+    # the batch runs padded with empty scenes to the next power of two, so batches of any size
+    # share log2 compiled programs (a compile costs ≈ 2.5 s on CPU, an empty scene ≈ 28 µs)
+    size = 1 << (b - 1).bit_length()
+    if size != b:
+        v, m, c, mask = (_padded(x, size) for x in (v, m, c, mask))
     common = (db, config.switches(), tol, int(chunk))
     out = _identify_batch(*common, v, m, c, mask, bool(vectorise))
-    if not config.mirror_test:
-        return out
-    # mirror test (reference module docstring): the failed scenes again with x negated; the
-    # others go in empty (their mask cleared) and keep the batch's shape, so the same compiled
-    # program serves; an empty scene still costs its loop step (≈ 28 µs measured on CPU)
+    if config.mirror_test:
+        out = _mirror_pass(out, common, v, m, c, mask, bool(vectorise))
+    return out if size == b else _first_rows(out, b)
+
+
+def _mirror_pass(out: Identification, common: tuple, v, m, c, mask, vectorise: bool):
+    """The mirror test (reference module docstring): the failed scenes again with x negated;
+    the others go in empty (their mask cleared) and keep the batch's shape, so the same
+    compiled program serves; an empty scene still costs its loop step (≈ 28 µs on CPU)."""
     failed, v_mirrored, mask_failed = _mirror_inputs(out.status, v, mask)
     if not bool(jnp.any(failed)):
         return out  # nothing to retry: the merge below would return ``out`` unchanged
-    flipped = _identify_batch(*common, v_mirrored, m, c, mask_failed, bool(vectorise))
+    flipped = _identify_batch(*common, v_mirrored, m, c, mask_failed, vectorise)
     return _with_mirror_outcomes(out, flipped, failed)
+
+
+def _padded(x, size: int):
+    """``x`` with rows of zeros (False for a mask: empty scenes) appended up to ``size``."""
+    xp = jnp if isinstance(x, jax.Array) else np
+    return xp.concatenate([x, xp.zeros((size - x.shape[0],) + x.shape[1:], x.dtype)])
+
+
+@functools.partial(jax.jit, static_argnums=1)
+def _first_rows(out: Identification, b: int) -> Identification:
+    return jax.tree.map(lambda x: x[:b], out)
 
 
 def typed_array(x, dtype):

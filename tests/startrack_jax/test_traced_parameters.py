@@ -21,6 +21,7 @@ from startrack_jax.sensor import camera as cm
 from startrack_jax.sensor import fixed_pattern as fp
 from startrack_jax.sensor import rendering as rd
 from startrack_jax.starid import PyramidConfig, identify, identify_reference, prepare_database
+from startrack_jax.starid.pyramid import _identify_batch
 
 from .compile_count import compiles
 from .test_starid_pyramid import assert_same
@@ -131,6 +132,15 @@ def test_tolerance_sweep_shares_one_database_and_one_compile_with_the_reference_
     assert compiles() == before
     with pytest.raises(ValueError, match="prepared for"):
         identify(prepared, scenes, dataclasses.replace(base, tolerance_arcsec=221.0))
+    # batches of 257 … 300 scenes run padded to 512: one identifier program for all, and each
+    # scene's outcome is the one it had in the whole batch
+    programs = _identify_batch._cache_size()
+    for b in (257, 299):
+        part = identify(prepared, jax.tree.map(lambda x: x[:b], scenes), cfg)
+        whole = jax.tree.map(lambda x: x[:b], out)
+        for name in ("ids", "status", "n_kernels", "kernels"):
+            np.testing.assert_array_equal(getattr(part, name), getattr(whole, name), name)
+    assert _identify_batch._cache_size() == programs
 
 
 def test_camera_parameter_sweep_compiles_the_renderer_once():
