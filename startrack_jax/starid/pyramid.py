@@ -205,6 +205,9 @@ def _identify_batch(
     return Identification(*out)
 
 
+_GRANULE = 512  # scenes: batches above it are padded to a multiple of it
+
+
 def identify(
     database: PairDatabase | DeviceDatabase,
     scenes,
@@ -237,9 +240,10 @@ def identify(
             vmapped scenes measured 2–10× slower); default: vmap unless the default backend
             is the CPU. Outcomes are identical either way (tested).
 
-    A batch of B scenes runs padded with empty scenes to the next power of two and the
-    outputs are cut back to B, so batches of every size share one compiled program per power
-    of two; the outcomes do not depend on the padding (each scene is identified on its own).
+    A batch of B scenes runs padded with empty scenes to the next power of two (B ≤ 512) or
+    multiple of 512, and the outputs are cut back to B, so batches of nearby sizes share one
+    compiled program; the outcomes do not depend on the padding (each scene is identified on
+    its own).
 
     Raises:
         ValueError: shapes that disagree, more colour tolerances than colour columns, or a
@@ -290,9 +294,10 @@ def identify(
     tol = config.tolerances(
         chance_identification_probability(db.vectors.shape[0], config.tolerance_arcsec)
     )
-    # the batch runs padded with empty scenes to the next power of two, so batches of any size
-    # share log2 compiled programs (a compile costs ≈ 2.5 s on CPU, an empty scene ≈ 28 µs)
-    size = 1 << (b - 1).bit_length()
+    # the batch runs padded with empty scenes (a compile costs ≈ 2.5 s on CPU, an empty scene
+    # ≈ 28 µs, a scene ≈ 150 µs): to the next power of two up to 512 scenes, then to the next
+    # multiple of 512, so the padding costs at most ≈ 19 % on a small batch and 1 % on a large
+    size = 1 << (b - 1).bit_length() if b <= _GRANULE else -(-b // _GRANULE) * _GRANULE
     if size != b:
         v, m, c, mask = (_padded(x, size) for x in (v, m, c, mask))
     common = (db, config.switches(), tol, int(chunk))
