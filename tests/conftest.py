@@ -1,8 +1,9 @@
 # x64 everywhere (the packages enable it on import; tests may import jax first).
 # jax_numpy_rank_promotion="raise" is not set: interpax's pchip relies on implicit promotion.
 #
-# The suite runs on pytest-xdist workers (pyproject's addopts: -n auto, at most 4, one test file
-# per worker at a time). Each worker pins itself to its own core before jax starts: one process
+# The suite runs on pytest-xdist workers (pyproject's addopts: -n auto, at most 4, a test file
+# per worker at a time, but `spread` cases one by one: pytest_collection_modifyitems below).
+# Each worker pins itself to its own core before jax starts: one process
 # per core is the layout XLA's CPU runtime runs fastest (startrack_jax/cores.py), and the
 # notebooks' kernels and the CLI's subprocesses inherit the worker's core.
 import os
