@@ -294,9 +294,8 @@ def identify(
     tol = config.tolerances(
         chance_identification_probability(db.vectors.shape[0], config.tolerance_arcsec)
     )
-    # the batch runs padded with empty scenes (a compile costs ≈ 2.5 s on CPU, an empty scene
-    # ≈ 28 µs, a scene ≈ 150 µs): to the next power of two up to 512 scenes, then to the next
-    # multiple of 512, so the padding costs at most ≈ 19 % on a small batch and 1 % on a large
+    # padding (docstring): a compile costs ≈ 2.5 s on CPU, an empty scene ≈ 28 µs and a scene
+    # ≈ 150 µs, so it costs at most ≈ 19 % on a small batch and 1 % on a large one
     size = 1 << (b - 1).bit_length() if b <= _GRANULE else -(-b // _GRANULE) * _GRANULE
     if size != b:
         v, m, c, mask = (_padded(x, size) for x in (v, m, c, mask))

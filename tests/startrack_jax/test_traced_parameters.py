@@ -150,10 +150,9 @@ def test_camera_parameter_sweep_compiles_the_renderer_once():
     cam = cm.star1000_camera(nx=64, ny=48)
     state = fp.sensor_state(cam, jax.random.PRNGKey(1))
     rng = np.random.default_rng(4)
-    xy = rng.uniform(-0.004, 0.004, (6, 2))  # tangent-plane offsets: well inside the frame
-    vectors = np.column_stack([xy, np.ones(6)]) / np.linalg.norm(
-        np.column_stack([xy, np.ones(6)]), axis=1, keepdims=True
-    )
+    # tangent-plane offsets well inside the frame, as unit vectors
+    tangent = np.column_stack([rng.uniform(-0.004, 0.004, (6, 2)), np.ones(6)])
+    vectors = tangent / np.linalg.norm(tangent, axis=1, keepdims=True)
     field = rd.StarField.from_arrays(vectors, rng.uniform(2.0, 5.0, 6))
     key = jax.random.PRNGKey(2)
     rd.render(cam, field, jnp.eye(3), key, state)  # compiles
@@ -162,10 +161,10 @@ def test_camera_parameter_sweep_compiles_the_renderer_once():
         dict(exposure_s=t, read_noise_e=r, fill_factor=f, focal_length_m=cam.focal_length_m * s)
         for t, r, f, s in [(0.05, 5.0, 0.5, 0.9), (0.1, 20.0, 0.7, 1.0), (0.4, 60.0, 1.0, 1.1)]
     ]
-    out = [rd.render(dataclasses.replace(cam, **kw), field, jnp.eye(3), key, state) for kw in sweep]
+    cameras = [dataclasses.replace(cam, **kw) for kw in sweep]
+    out = [rd.render(c, field, jnp.eye(3), key, state) for c in cameras]
     assert compiles() == before
-    for kw, (frame, truth) in zip(sweep, out):
-        c = dataclasses.replace(cam, **kw)
+    for kw, c, (frame, truth) in zip(sweep, cameras, out, strict=True):
         # pinhole: x = (nx − 1)/2 + (f/p) v_x/v_z (numpy, float64 rounding of three operations)
         f_px = kw["focal_length_m"] / cam.pitch_m
         np.testing.assert_allclose(
