@@ -16,7 +16,8 @@ with the 0.05 px and 0.25 mag floors added in quadrature (§4.4); curves are dat
 
 Randomness: scene i of a run with key k uses ``fold_in(k, i)`` only, so its random draws
 depend on (seed, index) and never on batch size or chunking (floating results agree to the last
-bit or two: XLA may vectorise batches of different sizes differently). Within a scene the
+bit or two: a call runs in blocks, ``SIMULATE_BLOCK``, and XLA may vectorise blocks of different
+sizes differently). Within a scene the
 detection uniforms are exactly ``jax.random.uniform``'s; the normal variates come from the same
 threefry bits through an inverse normal CDF of our own (see "random numbers" below).
 
@@ -28,6 +29,7 @@ scenes in cache-sized sub-batches, two independent ones per step so that both co
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -49,6 +51,7 @@ from .observation_curves import default_curves
 from .observation_curves import plain_curves as plain_curves
 from .scenes import Scenes as Scenes
 from .scenes import Truth as Truth
+from .scenes import to_pixels as to_pixels
 from .sky_cells import cell_of, cube_cells
 
 ARCSEC = math.pi / (180 * 3600)
@@ -341,6 +344,11 @@ def _simulate_batch(index, curves, config, values, key, start, n, attitudes):
     return Scenes(vec, mag, col, mask), Truth(ids, attitudes, n_det, trunc)
 
 
+# n scenes run as one block of the next power of two (n ≤ 2048) or as blocks of 2048 (two
+# lax.map steps of two 512-scene chains), padding computed and cut: calls of any size share a
+# program (a compile ≈ 3 s on CPU, a scene ≈ 30 µs)
+SIMULATE_BLOCK = 2048
+
 # Scenes one ``simulate`` call may build (all held at once, ~3.7 kB each: ~3.7 GB at this size).
 MAX_SCENES_PER_CALL = 1_000_000
 
@@ -392,16 +400,28 @@ def simulate(
     # FOV, m_offset and the curves are traced (a sweep over them compiles once): the static
     # part is the rest, replace() keeping every other field
     static_cfg = dataclasses.replace(config, m_offset=0.0, fov_deg=1.0, curves=None)
-    return _simulate_batch(
-        index,
-        curves,
-        static_cfg,
-        ObservationValues.of(config),
-        key,
-        jnp.asarray(start),
-        n_scenes,
-        None if attitudes is None else jnp.asarray(attitudes),
+    size = 1 << max(n_scenes - 1, 0).bit_length() if n_scenes <= SIMULATE_BLOCK else SIMULATE_BLOCK
+    if attitudes is not None:  # padded with identities to whole blocks
+        eye = np.broadcast_to(np.eye(3), (-n_scenes % size, 3, 3))
+        attitudes = jnp.asarray(np.concatenate([np.asarray(attitudes, np.float64), eye]))
+    run = functools.partial(
+        _simulate_batch, index, curves, static_cfg, ObservationValues.of(config)
     )
+    parts = [
+        run(
+            key,
+            jnp.asarray(start + i),
+            size,
+            None if attitudes is None else attitudes[i : i + size],
+        )
+        for i in range(0, max(n_scenes, 1), size)
+    ]
+    return _first_rows(parts, n_scenes)
+
+
+@functools.partial(jax.jit, static_argnums=1)
+def _first_rows(parts: list, n: int):
+    return jax.tree.map(lambda *xs: jnp.concatenate(xs)[:n], *parts)  # blocks joined, cut to n
 
 
 def _check_index_covers(index: SkyIndex, config: ObservationConfig, curves) -> None:
@@ -420,22 +440,3 @@ def _check_index_covers(index: SkyIndex, config: ObservationConfig, curves) -> N
                 f"p = {p:.1e} >= p_min = {index.p_min:g} at m_offset = {config.m_offset}): "
                 "build it with the config's curves at the most sensitive m_offset it is to serve"
             )
-
-
-def to_pixels(scenes: Scenes, truth: Truth, config: ObservationConfig) -> np.ndarray:
-    """Scenes as pinhole-camera centroids for other solvers: a structured array per star with
-    fields scene, x, y [pixels, origin at the array's corner], magnitude, true_id."""
-    v = np.asarray(scenes.vectors)
-    mask = np.asarray(scenes.mask)
-    b, n = np.nonzero(mask)
-    z = v[b, n, 2]
-    half = config.resolution / 2
-    out = np.empty(
-        len(b),
-        dtype=[("scene", "i8"), ("x", "f8"), ("y", "f8"), ("magnitude", "f8"), ("true_id", "i8")],
-    )
-    out["scene"], out["x"] = b, v[b, n, 0] / z / config.pixel_pitch + half
-    out["y"] = v[b, n, 1] / z / config.pixel_pitch + half
-    out["magnitude"] = np.asarray(scenes.magnitudes)[b, n]
-    out["true_id"] = np.asarray(truth.ids)[b, n]
-    return out

@@ -7,6 +7,8 @@ incorrect identification is defined once, in ``scoring``.
 
 from __future__ import annotations
 
+from typing import Protocol, runtime_checkable
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -90,3 +92,31 @@ class Truth(eqx.Module):
     attitudes: Float[ArrayLike, "B 3 3"]
     n_detected: Int[ArrayLike, " B"]
     truncated: Bool[ArrayLike, " B"]
+
+
+@runtime_checkable
+class PinholeGrid(Protocol):
+    """What ``to_pixels`` reads of an ``observe.ObservationConfig``."""
+
+    resolution: int
+    pixel_pitch: float
+
+
+def to_pixels(scenes: Scenes, truth: Truth, config: PinholeGrid) -> np.ndarray:
+    """Scenes as pinhole-camera centroids for other solvers: a structured array per star with
+    fields scene, x, y [pixels, origin at the array's corner], magnitude, true_id. ``config``:
+    an ``observe.ObservationConfig`` (its resolution and pixel pitch)."""
+    v = np.asarray(scenes.vectors)
+    mask = np.asarray(scenes.mask)
+    b, n = np.nonzero(mask)
+    z = v[b, n, 2]
+    half = config.resolution / 2
+    out = np.empty(
+        len(b),
+        dtype=[("scene", "i8"), ("x", "f8"), ("y", "f8"), ("magnitude", "f8"), ("true_id", "i8")],
+    )
+    out["scene"], out["x"] = b, v[b, n, 0] / z / config.pixel_pitch + half
+    out["y"] = v[b, n, 1] / z / config.pixel_pitch + half
+    out["magnitude"] = np.asarray(scenes.magnitudes)[b, n]
+    out["true_id"] = np.asarray(truth.ids)[b, n]
+    return out

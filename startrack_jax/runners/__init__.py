@@ -1,6 +1,7 @@
 """Experiment runners, by config ``kind``: parameter dataclass and function(params, seed)."""
 
 from . import (
+    appendix,
     bound,
     catalogue,
     montecarlo,
@@ -49,4 +50,10 @@ RUNNERS = {
     "false_match_calibration": (trust.FalseMatchCalibration, trust.run_false_match_calibration),
     "tracking_sequences": (tracking.TrackingSequences, tracking.run_tracking_sequences),
     "configuration_sweep": (sweeps.ConfigurationSweep, sweeps.run_configuration_sweep),
+    "aberration_residuals": (appendix.AberrationResiduals, appendix.run_aberration_residuals),
+    "gravitational_deflection": (
+        appendix.GravitationalDeflection,
+        appendix.run_gravitational_deflection,
+    ),
+    "magnitude_scale": (appendix.MagnitudeScale, appendix.run_magnitude_scale),
 }

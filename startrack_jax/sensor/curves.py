@@ -33,9 +33,11 @@ import math
 from dataclasses import dataclass, field
 from functools import cache
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, ArrayLike, Float, UInt
 
 from ..observation_curves import ObservationCurves
 from .camera import Camera, star1000_camera
@@ -211,6 +213,30 @@ def window_b_ref(camera: Camera, key: jax.Array, n: int = 4096, size: int = 3) -
     return float(jnp.mean(jax.vmap(one)(off))) / camera.electrons_per_adu
 
 
+@eqx.filter_jit
+def _frames(
+    camera: Camera,
+    grid: Float[ArrayLike, "n 2"],
+    keys: UInt[ArrayLike, "F 2"],
+    magnitudes: Float[ArrayLike, "F n"],
+) -> tuple[Array, Array]:
+    """ADU frames ``(F, ny, nx)`` of stars at ``grid`` ``(n, 2)`` [px] plus a uniform sub-pixel
+    offset, magnitudes ``(F, n)`` (NaN: no star), each frame with its own key ``(F, 2)``
+    (sensor state, offsets, noise); and the positions ``(F, n, 2)``."""
+
+    def frame(k, m):
+        k_state, k_pos, k_noise = jax.random.split(k, 3)
+        state = sensor_state(camera, k_state)
+        pos = jnp.asarray(grid) + jax.random.uniform(k_pos, grid.shape, minval=-0.5, maxval=0.5)
+        live = jnp.isfinite(m)
+        f = render_pixels(
+            camera, pos[:, 0], pos[:, 1], jnp.where(live, m, 99.0), k_noise, state, mask=live
+        )
+        return f.adu[0], pos
+
+    return jax.vmap(frame)(keys, jnp.asarray(magnitudes))
+
+
 def image_curves(
     settings: CurveSimulation = CurveSimulation(), seed: int = 0, progress: bool = False
 ) -> ImageCurves:
@@ -227,23 +253,13 @@ def image_curves(
     per_frame = len(grid)
     magx = s.magx
     mags = np.repeat(magx, s.stars_per_bin)
-    n_frames = -(-mags.size // per_frame)
+    # whole batches of frames_per_batch frames, the last padded with empty frames (NaN slots
+    # hold no star, so they count nowhere): one compiled program serves every batch
+    n_frames = -(-mags.size // (per_frame * s.frames_per_batch)) * s.frames_per_batch
     rng = np.random.default_rng(seed)
     slots = np.full(n_frames * per_frame, np.nan)
     slots[: mags.size] = rng.permutation(mags)
     slots = slots.reshape(n_frames, per_frame)
-
-    def frame(k, m):
-        k_state, k_pos, k_noise = jax.random.split(k, 3)
-        state = sensor_state(camera, k_state)
-        pos = jnp.asarray(grid) + jax.random.uniform(k_pos, grid.shape, minval=-0.5, maxval=0.5)
-        live = jnp.isfinite(m)
-        f = render_pixels(
-            camera, pos[:, 0], pos[:, 1], jnp.where(live, m, 99.0), k_noise, state, mask=live
-        )
-        return f.adu[0], pos
-
-    frames = jax.jit(jax.vmap(frame))
     keys = jax.random.split(k_run, n_frames)
     det, cen_err, mobs = [], [], []
     batches = range(0, n_frames, s.frames_per_batch)
@@ -252,8 +268,8 @@ def image_curves(
 
         batches = tqdm(batches, desc="image curves")
     for b0 in batches:
-        sl = slice(b0, min(b0 + s.frames_per_batch, n_frames))
-        adu, pos = frames(keys[sl], jnp.asarray(slots[sl]))
+        sl = slice(b0, b0 + s.frames_per_batch)
+        adu, pos = _frames(camera, grid, keys[sl], slots[sl])
         stars = extract_stars(
             adu,
             max_stars=2 * per_frame,

@@ -38,11 +38,8 @@ def sensor_state(camera: Camera, key: jax.Array) -> SensorState:
     shape = (camera.n_planes, camera.ny, camera.nx)
     s = camera.dark_log_sigma
     mu = camera.dark_current_e_s
-    dark = (
-        mu * jnp.exp(s * jax.random.normal(kd, shape) - 0.5 * s * s) if mu > 0 else jnp.zeros(shape)
-    )
     return SensorState(
-        dark_e_s=dark,
+        dark_e_s=mu * jnp.exp(s * jax.random.normal(kd, shape) - 0.5 * s * s),  # 0 where μ = 0
         offset_e=camera.pixel_fpn_e * jax.random.normal(ko, shape),
         column_e=camera.column_fpn_e * jax.random.normal(kc, (camera.n_planes, camera.nx)),
         gain=1.0 + camera.prnu * jax.random.normal(kg, shape),

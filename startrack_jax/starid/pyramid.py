@@ -241,9 +241,10 @@ def identify(
             is the CPU. Outcomes are identical either way (tested).
 
     A batch of B scenes runs padded with empty scenes to the next power of two (B ≤ 512) or
-    multiple of 512, and the outputs are cut back to B, so batches of nearby sizes share one
-    compiled program; the outcomes do not depend on the padding (each scene is identified on
-    its own).
+    multiple of 512, and the outputs are cut back to B; in the CPU layout a padded batch above
+    512 runs as blocks of 512, one call each. So batches of nearby sizes, and every batch above
+    512, share one compiled program; the outcomes do not depend on padding or blocks (each
+    scene is identified on its own).
 
     Raises:
         ValueError: shapes that disagree, more colour tolerances than colour columns, or a
@@ -300,10 +301,24 @@ def identify(
     if size != b:
         v, m, c, mask = (_padded(x, size) for x in (v, m, c, mask))
     common = (db, config.switches(), tol, int(chunk))
-    out = _identify_batch(*common, v, m, c, mask, bool(vectorise))
+    out = _in_blocks(common, v, m, c, mask, bool(vectorise))
     if config.mirror_test:
         out = _mirror_pass(out, common, v, m, c, mask, bool(vectorise))
     return out if size == b else _first_rows(out, b)
+
+
+def _in_blocks(common: tuple, v, m, c, mask, vectorise: bool) -> Identification:
+    """``_identify_batch`` over the padded batch: whole when it is at most ``_GRANULE`` scenes
+    or vmapped (an accelerator wants the large batch), else one ``_GRANULE`` block per call —
+    the ``lax.map`` program does not grow with the block, so one compile serves every size."""
+    size = mask.shape[0]
+    if vectorise or size <= _GRANULE:
+        return _identify_batch(*common, v, m, c, mask, vectorise)
+    parts = [
+        _identify_batch(*common, *(x[i : i + _GRANULE] for x in (v, m, c, mask)), vectorise)
+        for i in range(0, size, _GRANULE)
+    ]
+    return jax.tree.map(lambda *p: jnp.concatenate(p), *parts)
 
 
 def _mirror_pass(out: Identification, common: tuple, v, m, c, mask, vectorise: bool):
@@ -313,7 +328,7 @@ def _mirror_pass(out: Identification, common: tuple, v, m, c, mask, vectorise: b
     failed, v_mirrored, mask_failed = _mirror_inputs(out.status, v, mask)
     if not bool(jnp.any(failed)):
         return out  # nothing to retry: the merge below would return ``out`` unchanged
-    flipped = _identify_batch(*common, v_mirrored, m, c, mask_failed, vectorise)
+    flipped = _in_blocks(common, v_mirrored, m, c, mask_failed, vectorise)
     return _with_mirror_outcomes(out, flipped, failed)
 
 

@@ -377,8 +377,32 @@ def track(
     prior, err = _checked_priors(
         prior_attitudes, prior_error_deg, b, tracking_database.max_window, tight
     )
-    out = _track_batch(tracking_database, config, v, m, mask, prior, err)
+    out = _track_blocks(tracking_database, config, v, m, mask, prior, err)
     return out if fallback is None else reacquire(out, scenes, *fallback)
+
+
+_BLOCK = 512  # scenes per compiled call above it; below, batches pad to a power of two
+
+
+def _track_blocks(tdb: TrackingDatabase, config: TrackingConfig, v, m, mask, prior, err) -> Track:
+    """``_track_batch`` on B scenes padded with empty ones (no star: ``NO_MATCH``) to the next
+    power of two up to ``_BLOCK``, or run in blocks of ``_BLOCK``; cut back to B. So batches of
+    any size share a few compiled programs (a compile ≈ 5 s on CPU); a one-scene call is
+    unchanged (no padding)."""
+    b = mask.shape[0]
+    size = 1 << max(b - 1, 0).bit_length() if b <= _BLOCK else _BLOCK
+    if size == b or b == 0:
+        return _track_batch(tdb, config, v, m, mask, prior, err)
+    extra = -b % size
+    pad = [np.zeros((extra,) + x.shape[1:], x.dtype) for x in (v, m, mask)]
+    v, m, mask = (np.concatenate([np.asarray(x), p]) for x, p in zip((v, m, mask), pad))
+    prior = np.concatenate([prior, np.broadcast_to(np.eye(3), (extra, 3, 3))])
+    err = np.concatenate([err, np.zeros(extra)])
+    parts = [
+        _track_batch(tdb, config, *(x[i : i + size] for x in (v, m, mask, prior, err)))
+        for i in range(0, b, size)
+    ]
+    return jax.tree.map(lambda *xs: jnp.concatenate(xs)[:b], *parts)
 
 
 def reacquire(
