@@ -344,9 +344,10 @@ def _simulate_batch(index, curves, config, values, key, start, n, attitudes):
     return Scenes(vec, mag, col, mask), Truth(ids, attitudes, n_det, trunc)
 
 
-# n scenes run as one block of the next power of two (n ≤ 2048) or as blocks of 2048 (two
-# lax.map steps of two 512-scene chains), padding computed and cut: calls of any size share a
-# program (a compile ≈ 3 s on CPU, a scene ≈ 30 µs)
+# n scenes run as they are (n ≤ 128: the Monte Carlo's blocks of 100 unpadded), as one block of
+# the next power of two (n ≤ 2048) or as blocks of 2048 (two lax.map steps of two 512-scene
+# chains), padding computed and cut: calls of most sizes share a program (a compile ≈ 3 s on
+# CPU, a scene ≈ 25 µs)
 SIMULATE_BLOCK = 2048
 
 # Scenes one ``simulate`` call may build (all held at once, ~3.7 kB each: ~3.7 GB at this size).
@@ -400,7 +401,8 @@ def simulate(
     # FOV, m_offset and the curves are traced (a sweep over them compiles once): the static
     # part is the rest, replace() keeping every other field
     static_cfg = dataclasses.replace(config, m_offset=0.0, fov_deg=1.0, curves=None)
-    size = 1 << max(n_scenes - 1, 0).bit_length() if n_scenes <= SIMULATE_BLOCK else SIMULATE_BLOCK
+    size = 1 << (n_scenes - 1).bit_length() if n_scenes > 128 else max(n_scenes, 1)
+    size = min(size, SIMULATE_BLOCK)
     if attitudes is not None:  # padded with identities to whole blocks
         eye = np.broadcast_to(np.eye(3), (-n_scenes % size, 3, 3))
         attitudes = jnp.asarray(np.concatenate([np.asarray(attitudes, np.float64), eye]))
@@ -424,6 +426,11 @@ def _first_rows(parts: list, n: int):
     return jax.tree.map(lambda *xs: jnp.concatenate(xs)[:n], *parts)  # blocks joined, cut to n
 
 
+@eqx.filter_jit  # one call (≈ 0.1 ms) where the eager curves took 4 ms per simulate call
+def _detection(curves: ObservationCurves, magx: Array) -> Array:
+    return curves.at(magx)[0]
+
+
 def _check_index_covers(index: SkyIndex, config: ObservationConfig, curves) -> None:
     """``UsageError`` if ``index`` lacks stars that ``config`` would see (``simulate``)."""
     if config.fov_deg > index.fov_deg:
@@ -433,7 +440,7 @@ def _check_index_covers(index: SkyIndex, config: ObservationConfig, curves) -> N
         )
     if math.isfinite(index.brightest_dropped):
         magx = jnp.asarray(float(index.brightest_dropped - config.m_offset), jnp.float64)
-        p = float(curves.at(magx)[0])  # one dtype whatever the caller's: no recompiles
+        p = float(_detection(curves, magx))  # one dtype whatever the caller's: no recompiles
         if p >= index.p_min:
             raise UsageError(
                 f"the sky index cut stars this config detects (V = {index.brightest_dropped:.2f}: "
