@@ -1,3 +1,5 @@
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -8,6 +10,7 @@ from startrack_jax.attitude import attitude_error, random_rotations
 from startrack_jax.catalog import load_hipparcos2
 from tests.typecheck import unchecked
 
+from .compile_count import compiles
 from .observe_oracle import simulate_reference
 
 
@@ -54,6 +57,30 @@ def test_same_seed_same_scenes_whatever_the_chunking(index):
     np.testing.assert_allclose(
         np.concatenate([a.magnitudes, b.magnitudes]), whole.magnitudes, rtol=0, atol=1e-14
     )
+
+
+def test_calls_of_many_sizes_share_a_program_and_give_the_block_scenes(index):
+    # simulate pads n > 128 to a power of two up to SIMULATE_BLOCK and runs larger calls in
+    # blocks of it: 2100 scenes are blocks [0, 2048) and [2048, 4096) cut to 2100, the same
+    # scenes as the kernel called for each block directly (bit for bit: the same program)
+    cfg, key = ob.ObservationConfig(), jax.random.PRNGKey(8)
+    block = ob.SIMULATE_BLOCK
+    whole, truth = ob.simulate(index, cfg, key, block + 52)
+    compiled = compiles("_simulate_batch")
+    for n in (block + 300, 2 * block, 300, 400):  # blocks of 2048; 512 for 300 and 400
+        ob.simulate(index, cfg, key, n)
+    # at most the 512-scene program is new (none, if the shared compilation cache had it)
+    assert compiles("_simulate_batch") <= compiled + 1
+    static = dataclasses.replace(cfg, m_offset=0.0, fov_deg=1.0, curves=None)
+    values, curves = ob.ObservationValues.of(cfg), ob.default_curves()
+    for first in (0, block):
+        direct, t = ob._simulate_batch(
+            index, curves, static, values, key, jnp.asarray(first), block, None
+        )
+        rows = slice(first, min(first + block, block + 52))
+        n = rows.stop - rows.start
+        np.testing.assert_array_equal(np.asarray(direct.vectors)[:n], whole.vectors[rows])
+        np.testing.assert_array_equal(np.asarray(t.ids)[:n], truth.ids[rows])
 
 
 def test_observed_vectors_are_noisy_true_directions(index, catalogue):
