@@ -17,9 +17,9 @@ with the 0.05 px and 0.25 mag floors added in quadrature (§4.4); curves are dat
 Randomness: scene i of a run with key k uses ``fold_in(k, i)`` only, so its random draws
 depend on (seed, index) and never on batch size or chunking (floating results agree to the last
 bit or two: a call runs in blocks, ``SIMULATE_BLOCK``, and XLA may vectorise blocks of different
-sizes differently). Within a scene the
-detection uniforms are exactly ``jax.random.uniform``'s; the normal variates come from the same
-threefry bits through an inverse normal CDF of our own (see "random numbers" below).
+sizes differently). Within a scene the detection uniforms are exactly ``jax.random.uniform``'s;
+the normal variates come from the same threefry bits through an inverse normal CDF of our own
+(see "random numbers" below).
 
 Speed (CPU): the kernel avoids what XLA's CPU backend does slowly — cumsum/nonzero (bit masks and
 popcounts instead), jax's rolled threefry loop, float64 erf_inv and small sorts — and runs the
