@@ -299,7 +299,7 @@ def identify(
     # ≈ 150 µs, so it costs at most ≈ 19 % on a small batch and 1 % on a large one
     size = 1 << (b - 1).bit_length() if b <= _GRANULE else -(-b // _GRANULE) * _GRANULE
     if size != b:
-        v, m, c, mask = (_padded(x, size) for x in (v, m, c, mask))
+        v, m, c, mask = (padded_rows(x, size) for x in (v, m, c, mask))
     common = (db, config.switches(), tol, int(chunk))
     out = _in_blocks(common, v, m, c, mask, bool(vectorise))
     if config.mirror_test:
@@ -332,7 +332,7 @@ def _mirror_pass(out: Identification, common: tuple, v, m, c, mask, vectorise: b
     return _with_mirror_outcomes(out, flipped, failed)
 
 
-def _padded(x, size: int):
+def padded_rows(x, size: int):
     """``x`` with rows of zeros (False for a mask: empty scenes) appended up to ``size``."""
     xp = jnp if isinstance(x, jax.Array) else np
     return xp.concatenate([x, xp.zeros((size - x.shape[0],) + x.shape[1:], x.dtype)])

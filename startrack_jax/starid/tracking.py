@@ -61,7 +61,7 @@ from .config import ARCSEC, PyramidConfig, Status
 from .device_database import DeviceDatabase
 from .false_match import false_match_probability
 from .pairs import PairDatabase
-from .pyramid import identify, typed_array
+from .pyramid import identify, padded_rows, typed_array
 from .pyramid_steps import compaction_order
 
 
@@ -390,17 +390,15 @@ def _track_blocks(tdb: TrackingDatabase, config: TrackingConfig, v, m, mask, pri
     any size share a few compiled programs (a compile ≈ 5 s on CPU); a one-scene call is
     unchanged (no padding)."""
     b = mask.shape[0]
-    size = 1 << max(b - 1, 0).bit_length() if b <= _BLOCK else _BLOCK
+    size = 1 << max(b - 1, 0).bit_length() if b <= _BLOCK else -(-b // _BLOCK) * _BLOCK
     if size == b or b == 0:
         return _track_batch(tdb, config, v, m, mask, prior, err)
-    extra = -b % size
-    pad = [np.zeros((extra,) + x.shape[1:], x.dtype) for x in (v, m, mask)]
-    v, m, mask = (np.concatenate([np.asarray(x), p]) for x, p in zip((v, m, mask), pad))
-    prior = np.concatenate([prior, np.broadcast_to(np.eye(3), (extra, 3, 3))])
-    err = np.concatenate([err, np.zeros(extra)])
+    v, m, mask, err = (padded_rows(x, size) for x in (v, m, mask, err))
+    prior = np.concatenate([prior, np.broadcast_to(np.eye(3), (size - b, 3, 3))])
+    step = min(size, _BLOCK)
     parts = [
-        _track_batch(tdb, config, *(x[i : i + size] for x in (v, m, mask, prior, err)))
-        for i in range(0, b, size)
+        _track_batch(tdb, config, *(x[i : i + step] for x in (v, m, mask, prior, err)))
+        for i in range(0, size, step)
     ]
     return jax.tree.map(lambda *xs: jnp.concatenate(xs)[:b], *parts)
 
@@ -414,19 +412,14 @@ def reacquire(
     lost = np.flatnonzero(np.asarray(result.status) != Status.IDENTIFIED)
     if lost.size == 0:
         return result
-    # pad to a power of two with empty scenes, so that a stream of calls compiles the
-    # identifier for a few batch sizes only (an empty scene is TOO_FEW_STARS at once)
-    size = 1 << int(lost.size - 1).bit_length()
-    rows = np.concatenate([lost, np.full(size - lost.size, lost[0])])
-    empty = jnp.asarray(np.arange(size) >= lost.size)
     colours = getattr(scenes, "colours", None)
-    sub = _SubScenes(
-        jnp.asarray(scenes.vectors, jnp.float64)[rows],
-        jnp.asarray(scenes.magnitudes, jnp.float64)[rows],
-        jnp.asarray(scenes.mask, bool)[rows] & ~empty[:, None],
-        None if colours is None else jnp.asarray(colours)[rows],
+    sub = _SubScenes(  # identify pads the batch itself (few compiled sizes)
+        jnp.asarray(scenes.vectors, jnp.float64)[lost],
+        jnp.asarray(scenes.magnitudes, jnp.float64)[lost],
+        jnp.asarray(scenes.mask, bool)[lost],
+        None if colours is None else jnp.asarray(colours)[lost],
     )
-    lis = jax.tree.map(lambda x: x[: lost.size], identify(database, sub, pyramid))
+    lis = identify(database, sub, pyramid)
     k = jnp.sum(lis.ids >= 0, axis=1).astype(jnp.int32)
     return Track(
         result.ids.at[lost].set(lis.ids),
