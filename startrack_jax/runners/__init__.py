@@ -4,6 +4,7 @@ from . import (
     appendix,
     bound,
     catalogue,
+    centroid_estimation,
     montecarlo,
     photometry,
     sensor,
@@ -56,4 +57,8 @@ RUNNERS = {
         appendix.run_gravitational_deflection,
     ),
     "magnitude_scale": (appendix.MagnitudeScale, appendix.run_magnitude_scale),
+    "centroid_estimation": (
+        centroid_estimation.CentroidEstimation,
+        centroid_estimation.run_centroid_estimation,
+    ),
 }
