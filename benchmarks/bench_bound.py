@@ -35,7 +35,8 @@ import numpy as np
 
 import bound
 from bound.fisher import FISHER_CONSTANT
-from startrack_jax.catalog import StarTable, iter_2mass
+from startrack_jax.catalog import StarTable, iter_2mass, twomass
+from startrack_jax.catalog.fixed_width import parse_chunks
 from startrack_jax.catalog.twomass import PSC_SAMPLE_RECORD
 
 CHUNK = 1_000_000
@@ -248,8 +249,19 @@ def bench_streaming(rows: int, chunk_rows: int, seed: int, workdir: Path) -> dic
     )
     out["rows_per_s"] = small_rows / total
     out["iter_2mass_rows_per_s"] = small_rows / parse
+    # the record-by-record parser alone (iter_2mass' specification, and its path wherever the
+    # block parser declines)
+    t0 = time.perf_counter()
+    for _ in parse_chunks([small], twomass._parse, twomass._NAMES, chunk_rows, twomass._LIMITS):
+        pass
+    t_records = time.perf_counter() - t0
+    out["record_by_record_rows_per_s"] = small_rows / t_records
+    print(
+        f"    iter_2mass record by record (no block parser): {small_rows / t_records:.3g} rows/s;"
+        f" the block parser (numpy loadtxt) makes iter_2mass {t_records / parse:.1f}x faster"
+    )
     # the baseline reader: pandas' C parser on the same file and fields, without iter_2mass's
-    # per-record checks (field count, numbers, ranges) and their file:line errors
+    # checks (field count, number syntax, ranges) and their file:line errors
     import pandas as pd
 
     t0 = time.perf_counter()

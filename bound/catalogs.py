@@ -100,17 +100,21 @@ def _cached_relation(
     return ph.colour_temperature_relation(*colour, t_min, t_max)
 
 
+_expected_photons = jax.jit(expected_photons)  # one program per chunk size, not eager ops
+
+
 def _binned_blocks(keys: np.ndarray, w: np.ndarray, r: np.ndarray, n: int) -> np.ndarray:
     """Σ_{i: key_i = k} w_i (I₃ − r_i r_iᵀ) for every key k < n, shape ``(n, 3, 3)`` (Eq. 7.21).
 
-    Six weighted ``bincount`` passes (the symmetric entries) and one for the trace term; the
-    weights w·r_i are formed once."""
+    Six weighted ``bincount`` passes (the symmetric entries) and one for the trace term, on
+    contiguous columns (the components of ``r`` ``(m, 3)`` copied once, w·r formed once)."""
     out = np.empty((n, 3, 3))
     total = np.bincount(keys, weights=w, minlength=n)
-    wr = w[:, None] * r
+    columns = np.ascontiguousarray(r.T)
+    weighted = w * columns
     for i in range(3):
         for j in range(i, 3):
-            s = np.bincount(keys, weights=wr[:, i] * r[:, j], minlength=n)
+            s = np.bincount(keys, weights=weighted[i] * columns[j], minlength=n)
             out[:, i, j] = out[:, j, i] = (total if i == j else 0.0) - s
     return out
 
@@ -169,7 +173,7 @@ class FisherAccumulator:
         t2 = t * t
         w = c * (t2 * t2 * t)  # C T⁵ (Eq. 7.24)
         d, e = self.photon_cut
-        iota = np.asarray(expected_photons(t, c, d, e))
+        iota = np.asarray(_expected_photons(t, c, d, e))
         self.log_iota_offset += float(np.sum(np.log10(iota)) + 0.4 * np.sum(m))
         # one pass for both sums: key 2·bin + (ι ≥ 1); all stars = both keys of a bin, the
         # photon-cut sums = the odd keys

@@ -2,9 +2,11 @@
 PSC): the one place where catalogue fields are converted and checked.
 
 A reader supplies one function that turns a record (a line without its terminator) into a tuple
-of floats, raising ``RecordError`` if the record is malformed; ``parse_chunks`` streams plain or
-gzip files through it into bounded numpy chunks, checks every column against its ``Limit``
-(range, integrality) and adds the file name and line number to the error. Fields are cut by byte
+of floats, raising ``RecordError`` if the record is malformed (and optionally a block parser
+that does the same for many records at once, or declines); ``parse_chunks`` streams plain or
+gzip files, a few MB at a time, through it into bounded numpy chunks, checks every column
+against its ``Limit`` (range, integrality) and adds the file name and line number to the
+error. Fields are cut by byte
 position (``cut``, ``check_separators``) or split on a delimiter (``split``), and converted by
 ``number``.
 
@@ -19,6 +21,7 @@ the column's ``Limit``. A truncated or corrupt gzip file is an error naming the 
 from __future__ import annotations
 
 import gzip
+import io
 import math
 import zlib
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -33,6 +36,7 @@ NULL = r"\N"  # the PostgreSQL null marker used by the 2MASS PSC files
 _GZIP_MAGIC = b"\x1f\x8b"
 
 Parser = Callable[[str], Sequence[float] | None]
+BlockParser = Callable[[list[str]], np.ndarray | None]
 
 
 class Limit(NamedTuple):
@@ -69,8 +73,8 @@ def open_binary(path: Path):
     """Open ``path`` for reading bytes, decompressing gzip files (recognised by their magic)."""
     with open(path, "rb") as fh:
         magic = fh.read(2)
-    if magic == _GZIP_MAGIC:
-        return gzip.open(path, "rb")
+    if magic == _GZIP_MAGIC:  # buffered: line iteration in C, not GzipFile's Python readline
+        return io.BufferedReader(gzip.GzipFile(path, "rb"), buffer_size=1 << 20)
     return open(path, "rb")
 
 
@@ -152,28 +156,87 @@ def first_violation(
     return first
 
 
-def _records(paths: Iterable[Path]) -> Iterator[tuple[Path, int, str]]:
-    """``(path, line number, record)`` for every non-blank line of ``paths``, in order."""
+#: Bytes read at a time: a block of records is what lies between two such reads' newlines.
+READ_BYTES = 1 << 22
+
+
+def _record_blocks(paths: Iterable[Path]) -> Iterator[tuple[Path, np.ndarray, list[str]]]:
+    """``(path, line numbers, records)`` of the non-blank lines of ``paths`` (without their line
+    terminators), in order, a few MB at a time; a block lies within one file."""
     for path in paths:
         with open_binary(path) as fh:
-            lineno = 0
+            lineno, pending = 0, b""
             try:
-                for lineno, raw in enumerate(fh, start=1):
-                    try:
-                        line = raw.decode("ascii")
-                    except UnicodeDecodeError as err:
-                        raise CatalogError(
-                            f"{path}:{lineno}: non-ASCII byte "
-                            f"{raw[err.start]:#04x} at byte {err.start + 1} "
-                            "(catalogues are ASCII)"
-                        ) from None
-                    record = line.rstrip("\r\n")
-                    if record.strip():
-                        yield path, lineno, record
+                while True:
+                    data = fh.read(READ_BYTES)
+                    last = not data
+                    data = pending + data
+                    cut = len(data) if last else data.rfind(b"\n") + 1
+                    block, pending = data[:cut], data[cut:]
+                    if block:
+                        yield path, *_lines(path, block, lineno)
+                        lineno += block.count(b"\n") + (not block.endswith(b"\n"))
+                    if last:
+                        break
             except (EOFError, gzip.BadGzipFile, zlib.error) as err:
                 raise CatalogError(
                     f"{path}: truncated or corrupt gzip file after line {lineno} ({err})"
                 ) from None
+
+
+def _lines(path: Path, block: bytes, before: int) -> tuple[np.ndarray, list[str]]:
+    """The line numbers and the non-blank records of ``block``, whose first line is line
+    ``before + 1`` of ``path``; a non-ASCII byte is an error naming its line and byte."""
+    try:
+        text = block.decode("ascii")
+    except UnicodeDecodeError as err:
+        start = block.rfind(b"\n", 0, err.start) + 1
+        line = before + block.count(b"\n", 0, err.start) + 1
+        raise CatalogError(
+            f"{path}:{line}: non-ASCII byte {block[err.start]:#04x} at byte "
+            f"{err.start - start + 1} (catalogues are ASCII)"
+        ) from None
+    records = text.split("\n")
+    if text.endswith("\n"):
+        records.pop()
+    if "\r" in text:
+        records = [record.rstrip("\r") for record in records]
+    numbers = np.arange(before + 1, before + 1 + len(records))
+    if not all(records) or any(map(str.isspace, records)):
+        keep = np.array([bool(record.strip()) for record in records], dtype=bool)
+        records = [record for record, kept in zip(records, keep, strict=True) if kept]
+        numbers = numbers[keep]
+    return numbers, records
+
+
+def _parsed(
+    path: Path,
+    numbers: np.ndarray,
+    records: list[str],
+    parse: Parser,
+    parse_block: BlockParser | None,
+    width: int,
+) -> tuple[np.ndarray, np.ndarray, CatalogError | None]:
+    """Rows ``(width, n)`` of the ``records`` that ``parse`` keeps, their line ``numbers``, and
+    the error of the first malformed record (the rows stop before it; None if there is none).
+    ``parse_block`` is tried first; where it declines (None), ``parse`` runs record by
+    record."""
+    if parse_block is not None:
+        rows = parse_block(records)
+        if rows is not None:
+            return rows, numbers, None
+    kept, out, error = [], [], None
+    for lineno, record in zip(numbers.tolist(), records, strict=True):
+        try:
+            row = parse(record)
+        except RecordError as err:
+            error = CatalogError(f"{path}:{lineno}: {err}")
+            break
+        if row is not None:
+            kept.append(lineno)
+            out.append(row)
+    rows = np.array(out, dtype=np.float64).reshape(len(out), width).T
+    return rows, np.array(kept, dtype=np.int64), error
 
 
 def parse_chunks(
@@ -182,12 +245,18 @@ def parse_chunks(
     names: Sequence[str],
     chunk_rows: int,
     limits: Mapping[str, Limit] | None = None,
+    parse_block: BlockParser | None = None,
 ) -> Iterator[dict[str, np.ndarray]]:
     """Stream the records of ``paths`` through ``parse`` into chunks of at most ``chunk_rows``.
 
     ``parse`` returns one float per name, or None to skip the record. Each chunk maps every
     name to a float64 array; only the chunk being filled is held, so memory stays bounded.
     Every column named in ``limits`` is checked before its chunk is yielded.
+
+    ``parse_block`` (optional, for speed): given a block of records (``READ_BYTES`` of text),
+    it returns their rows ``(len(names), n)`` — exactly what ``parse`` would give for each,
+    none skipped — or None wherever it cannot vouch for that (anything unusual), and then
+    ``parse`` decides record by record: errors and values are ``parse``'s either way.
 
     Raises:
         CatalogError: ``"<file>:<line>: <reason>"`` for the first malformed record or value
@@ -214,21 +283,24 @@ def parse_chunks(
         return chunk
 
     n = 0
-    for path, lineno, record in _records(paths):
-        try:
-            row = parse(record)
-        except RecordError as err:
-            raise CatalogError(f"{path}:{lineno}: {err}") from None
-        if row is None:
+    for path, numbers, records in _record_blocks(paths):
+        if not records:  # a block of blank lines
             continue
-        if not files or files[-1] != path:
-            files.append(path)
-            starts.append(n)
-        buf[:, n] = row
-        lines[n] = lineno
-        n += 1
-        if n == chunk_rows:
-            yield finish(buf)
-            buf, n, files, starts = np.empty((len(names), chunk_rows)), 0, [], []
+        rows, numbers, error = _parsed(path, numbers, records, parse, parse_block, len(names))
+        done = 0
+        while done < len(numbers):
+            take = min(chunk_rows - n, len(numbers) - done)
+            if not files or files[-1] is not path:  # one Path object per file
+                files.append(path)
+                starts.append(n)
+            buf[:, n : n + take] = rows[:, done : done + take]
+            lines[n : n + take] = numbers[done : done + take]
+            n += take
+            done += take
+            if n == chunk_rows:
+                yield finish(buf)
+                buf, n, files, starts = np.empty((len(names), chunk_rows)), 0, [], []
+        if error is not None:  # after the chunks completed before the bad record
+            raise error
     if n:
         yield finish(buf[:, :n].copy())

@@ -21,6 +21,7 @@ Policies:
 
 from __future__ import annotations
 
+import io
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -30,6 +31,7 @@ from .fixed_width import (
     DEC_DEG,
     MAGNITUDE,
     MAGNITUDE_ERROR,
+    NULL,
     RA_DEG,
     CatalogError,
     RecordError,
@@ -80,6 +82,59 @@ def _parse(record: str) -> tuple[float | bool, ...]:
     return (ra, dec, *photometry, ph_qual == "AAA", fields[_CC_FLG].strip() == "000")
 
 
+_COLUMNS = (_RA, _DEC, 6, 8, 10, 12, 14, 16, _PH_QUAL, _CC_FLG)
+_BLOCK_DTYPE = np.dtype([(f"f{i}", "f8") for i in range(8)] + [("q", "U8"), ("cc", "U8")])
+
+
+def _fields_per_record_are(text: str, count: int) -> bool:
+    """Whether every ``\\n``-separated record of ``text`` has ``count`` '|'-separated fields."""
+    codes = np.frombuffer(text.encode("ascii"), dtype=np.uint8)
+    starts = np.concatenate([[0], np.flatnonzero(codes == ord("\n")) + 1])
+    per_record = np.add.reduceat(codes == ord("|"), starts, dtype=np.int32)
+    return bool(np.all(per_record == count - 1))
+
+
+def _parse_block(records: list[str]) -> np.ndarray | None:
+    """``_parse`` of every record at once by numpy's C ``loadtxt``, rows ``(10, n)``; None
+    (then ``_parse`` runs record by record and names the line) unless every record is plain:
+    60 fields, no text that Python's ``float`` reads but ``number`` refuses (``nan``, ``inf``,
+    ``_``), no blank, padded or overflowing number, no null position, ph_qual of exactly 3
+    letters and cc_flg of 3 letters or digits."""
+    text = "\n".join(records)
+    if not _fields_per_record_are(text, _FIELDS):
+        return None
+    lowered = text.lower()
+    if "nan" in lowered or "inf" in lowered or "_" in text:
+        return None
+    try:
+        table = np.loadtxt(
+            io.StringIO(text.replace(NULL, "nan")),
+            delimiter="|",
+            usecols=_COLUMNS,
+            dtype=_BLOCK_DTYPE,
+            comments=None,
+            quotechar=None,
+            ndmin=1,
+        )
+    except ValueError:
+        return None
+    values = np.stack([table[f"f{i}"] for i in range(8)])
+    quality, cc = table["q"], table["cc"]
+    if (
+        np.isinf(values).any()
+        or np.isnan(values[:2]).any()
+        or (np.char.str_len(quality) != 3).any()
+        or (np.char.str_len(cc) != 3).any()
+        or not np.char.isalpha(quality).all()
+        or not np.char.isalnum(cc).all()
+    ):
+        return None
+    letters = quality.astype("S3").view("S1").reshape(-1, 3)
+    values[2::2] = np.where(letters.T == b"U", np.nan, values[2::2])  # an upper limit: NaN
+    flags = [(letters == b"A").all(axis=1), cc == "000"]
+    return np.vstack([values, np.array(flags, dtype=np.float64)])
+
+
 def iter_2mass(
     paths: str | Path | Iterable[str | Path], chunk_rows: int = 1_000_000
 ) -> Iterator[StarTable]:
@@ -94,7 +149,7 @@ def iter_2mass(
             non-numeric, non-finite or out-of-range field or a null position.
     """
     start = 0
-    for c in parse_chunks(as_paths(paths), _parse, _NAMES, chunk_rows, _LIMITS):
+    for c in parse_chunks(as_paths(paths), _parse, _NAMES, chunk_rows, _LIMITS, _parse_block):
         n = len(c["ra"])
         nan = np.full(n, np.nan)
         yield StarTable(
