@@ -100,7 +100,20 @@ def _cached_relation(
     return ph.colour_temperature_relation(*colour, t_min, t_max)
 
 
-_expected_photons = jax.jit(expected_photons)  # one program per chunk size, not eager ops
+#: Stars per slice of ``FisherAccumulator.add_stars`` (its temporaries: a few MB).
+SLICE = 1 << 17
+_expected_photons = jax.jit(expected_photons)
+
+
+def _photon_counts(t: np.ndarray, c: np.ndarray, d: float, e: float) -> np.ndarray:
+    """ι of ≤ ``SLICE`` stars by one compiled program of ``SLICE`` stars (padded with T = C =
+    1): one compile whatever the number of stars."""
+    n = len(t)
+    pad = SLICE - n
+    iota = _expected_photons(
+        np.pad(t, (0, pad), constant_values=1.0), np.pad(c, (0, pad), constant_values=1.0), d, e
+    )
+    return np.asarray(iota)[:n]
 
 
 def _binned_blocks(keys: np.ndarray, w: np.ndarray, r: np.ndarray, n: int) -> np.ndarray:
@@ -154,7 +167,24 @@ class FisherAccumulator:
         temperature: np.ndarray,
         dilution: np.ndarray,
     ) -> FisherAccumulator:
-        """Add stars (rows with NaN T or C are counted as unusable). Returns self."""
+        """Add stars (rows with NaN T or C are counted as unusable). Returns self.
+
+        Runs over slices of ``SLICE`` stars, so that the temporaries stay small: whole chunks
+        of 1e6 stars ran at 0.7× the speed (benchmarks/bench_bound.py: 8.9e6 against 1.27e7
+        stars/s), their ~20 temporaries of 8 MB faulted in afresh on every call."""
+        arrays = [np.asarray(a) for a in (unit_vectors, magnitude, temperature, dilution)]
+        for start in range(0, len(arrays[2]), SLICE):
+            self._add_slice(*(a[start : start + SLICE] for a in arrays))
+        return self
+
+    def _add_slice(
+        self,
+        unit_vectors: np.ndarray,
+        magnitude: np.ndarray,
+        temperature: np.ndarray,
+        dilution: np.ndarray,
+    ) -> None:
+        """``add_stars`` of at most ``SLICE`` stars."""
         ok = np.isfinite(temperature) & np.isfinite(dilution) & np.isfinite(magnitude)
         n_ok = int(np.count_nonzero(ok))
         self.unusable += len(ok) - n_ok
@@ -173,7 +203,7 @@ class FisherAccumulator:
         t2 = t * t
         w = c * (t2 * t2 * t)  # C T⁵ (Eq. 7.24)
         d, e = self.photon_cut
-        iota = np.asarray(_expected_photons(t, c, d, e))
+        iota = _photon_counts(t, c, d, e)
         self.log_iota_offset += float(np.sum(np.log10(iota)) + 0.4 * np.sum(m))
         # one pass for both sums: key 2·bin + (ι ≥ 1); all stars = both keys of a bin, the
         # photon-cut sums = the odd keys
@@ -185,7 +215,6 @@ class FisherAccumulator:
         self.counts_cut += counts[:, 1]
         self.matrices += mats[:, 0] + mats[:, 1]
         self.matrices_cut += mats[:, 1]
-        return self
 
     def add_table(self, table: StarTable, model: StarModel = StarModel()) -> FisherAccumulator:
         """Add every star of a catalogue (chunk) under ``model``. Returns self."""

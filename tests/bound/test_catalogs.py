@@ -89,8 +89,10 @@ def test_photon_cut_drops_faint_stars():
     assert acc.theta_rms(photon_cut=True) > acc.theta_rms()
 
 
-@pytest.mark.parametrize("uniform", [True, False])
-def test_binned_sums_equal_a_per_star_numpy_sum(uniform):
+@pytest.mark.parametrize("uniform, slice_size", [(True, None), (False, None), (True, 777)])
+def test_binned_sums_equal_a_per_star_numpy_sum(uniform, slice_size, monkeypatch):
+    if slice_size:  # 5000 stars in 7 slices, the last one short
+        monkeypatch.setattr(bound.catalogs, "SLICE", slice_size)
     rng = np.random.default_rng(7)
     n = 5000
     r = rng.normal(size=(n, 3))
@@ -121,3 +123,5 @@ def test_binned_sums_equal_a_per_star_numpy_sum(uniform):
         acc.matrices_cut, want_cut, rtol=1e-12, atol=1e-12 * np.abs(want).max()
     )
     assert 0 < acc.counts_cut.sum() < acc.counts.sum()
+    log_iota = np.log10(iota).sum() + 0.4 * m[inside].sum()
+    assert acc.iota_magnitude() == pytest.approx(log_iota / inside.sum() / 0.4, rel=1e-12)
