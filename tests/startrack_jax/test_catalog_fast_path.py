@@ -46,10 +46,10 @@ def test_iter_2mass_equals_the_record_by_record_reader(tmp_path):
     path = tmp_path / "psc_aaa.gz"
     with gzip.open(path, "wt") as fh:
         rng = np.random.default_rng(0)
-        fh.write("".join(_record(rng) + "\n" for _ in range(40_000)))
-    fast = list(iter_2mass(path, chunk_rows=15_000))
+        fh.write("".join(_record(rng) + "\n" for _ in range(20_000)))  # 2 blocks of READ_BYTES
+    fast = list(iter_2mass(path, chunk_rows=7_000))
     slow = list(
-        parse_chunks(as_paths(path), twomass._parse, twomass._NAMES, 15_000, twomass._LIMITS)
+        parse_chunks(as_paths(path), twomass._parse, twomass._NAMES, 7_000, twomass._LIMITS)
     )
     assert [len(c) for c in fast] == [len(next(iter(c.values()))) for c in slow]
     for table, columns in zip(fast, slow, strict=True):
