@@ -159,6 +159,13 @@ def run_observation_model(p: ObservationModel, seed: int) -> RunResult:
             hits / max(int(inside.sum()), 1)
         )
         q[f"stars in the FOV at V = {m0:g} +- {p.anchor_halfwidth:g}"] = float(inside.sum())
+        # what the simulator should give over these events: the curve averaged over the bin's
+        # stars, each weighted by its scenes in the FOV (the bin is not a point)
+        weights = inside.sum(axis=0)
+        p_curve = np.asarray(curves.at(jnp.asarray(mag[near] - p.m_offset))[0])
+        q[
+            f"analytic curve averaged over the same events at V = {m0:g} +- {p.anchor_halfwidth:g}"
+        ] = float(np.sum(weights * p_curve) / max(int(weights.sum()), 1))
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.5))
     magx = curves.magx
     p_det, s_c, s_m, _ = (np.asarray(a) for a in curves.at(jnp.asarray(magx)))
