@@ -5,7 +5,7 @@ Usage (also the ``--help`` text, ``DESCRIPTION``)::
     startrack list [--experiments DIR]
     startrack run experiments/<name>.toml [--quick] [--out DIR]
     startrack reproduce [--quick] [--out DIR] [--experiments DIR]
-    startrack report [--results DIR] [--write FILE] [--readme FILE]
+    startrack report [--results DIR|JSON ...] [--write FILE] [--readme FILE]
     startrack bound --diameter 0.05 --exposure 0.2 [--fov 20 --ra 0 --dec 90] [--catalog hip2]
     startrack solve IMAGE... [--fov DEG | --fov-range LO HI] [--json] [--plot DIR]
 
@@ -149,10 +149,9 @@ def _reproduce(args: argparse.Namespace) -> int:
         print(f"\n[{k}/{len(paths)}] {path.stem}", flush=True)
         done = run_experiment(path, args.quick, args.out)
         unknown += len(done["unknown"])
-        records.append(report.experiment_record(done["config"], done["rows"], args.quick))
-    header = _header(
-        paths, args.quick, time.strftime("%Y-%m-%d"), " ".join(["startrack", *sys.argv[1:]])
-    )
+        saved = json.loads(done["json"].read_text(encoding="utf-8"))
+        records.append(report.experiment_record(done["config"], done["rows"], saved))
+    header = _header(paths, time.strftime("%Y-%m-%d"), " ".join(["startrack", *sys.argv[1:]]))
     return _finish(records, Path(args.out) / "REPRODUCTION.md", header, unknown)
 
 
@@ -161,27 +160,28 @@ def _report(args: argparse.Namespace) -> int:
     from .results import RunResult, comparison_rows
 
     paths = _configs(args.experiments)
-    records, modes, finished = [], set(), []
+    sources = [Path(s) for s in args.results or ["results"]]
+    records, finished = [], []
     for path in paths:
         config = load_config(path)
-        saved = Path(args.results) / config.name / "result.json"
-        try:
-            payload = json.loads(saved.read_text(encoding="utf-8"))
-        except FileNotFoundError:
+        saved, stale = report.choose_saved(config, sources)
+        for source in stale:
+            print(
+                f"startrack: {source}: {config.name}'s saved result is stale (its [params] "
+                "or seed changed): not used",
+                file=sys.stderr,
+            )
+        if saved is None:
             raise UsageError(
-                f"{saved}: no saved result for {path}; run "
-                f"`startrack run {path}` with --out {args.results}"
-            ) from None
-        quantities = {k: float(v) for k, v in payload["quantities"].items()}
-        prov = payload["provenance"]
-        modes.add(bool(prov["quick"]))
-        finished.append(prov["finished"][:10])
+                f"no current saved result for {path} in {', '.join(map(str, sources))}; run "
+                f"`startrack run {path} --out DIR` and add `--results DIR`"
+            )
+        quantities = {k: float(v) for k, v in saved["quantities"].items()}
+        finished.append(saved["provenance"]["finished"][:10])
         rows = comparison_rows(config, RunResult(quantities))
-        records.append(report.experiment_record(config, rows, bool(prov["quick"])))
-    if len(modes) > 1:
-        raise UsageError(f"{args.results}: mixes --quick and full results")
-    header = _header(paths, modes.pop(), max(finished), report.REGENERATE)
-    write = Path(args.write) if args.write else Path(args.results) / "REPRODUCTION.md"
+        records.append(report.experiment_record(config, rows, saved))
+    header = _header(paths, max(finished), report.REGENERATE)
+    write = Path(args.write) if args.write else sources[0] / "REPRODUCTION.md"
     status = _finish(records, write, header, 0)
     if args.readme:
         readme = Path(args.readme)
@@ -196,10 +196,8 @@ def _report(args: argparse.Namespace) -> int:
     return status
 
 
-def _header(paths: list[Path], quick: bool, finished: str, command: str) -> dict:
-    return dict(
-        quick=quick, finished=finished, config_hash=report.config_hash(paths), command=command
-    )
+def _header(paths: list[Path], finished: str, command: str) -> dict:
+    return dict(finished=finished, config_hash=report.config_hash(paths), command=command)
 
 
 def _version() -> str:
@@ -246,7 +244,10 @@ def main(argv: list[str] | None = None) -> int:
         "(compared with the current configs, nothing recomputed)",
     )
     rpt.add_argument(
-        "--results", default="results", help="the --out folder of an earlier run (default: results)"
+        "--results",
+        action="append",
+        help="an earlier run's --out folder, or a reproduction.json; repeat to combine (per "
+        "experiment the first full result, else the first quick one; default: results)",
     )
     rpt.add_argument(
         "--write",

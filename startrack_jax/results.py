@@ -226,11 +226,12 @@ def provenance(config: ExperimentConfig, params: dict[str, Any], quick: bool) ->
     )
 
 
-def _jsonable(x: Any) -> Any:
+def jsonable(x: Any) -> Any:
+    """``x`` with numpy scalars as Python numbers, tuples as lists, non-finite floats as text."""
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if hasattr(x, "item") and getattr(x, "ndim", 1) == 0:
         x = x.item()
     if isinstance(x, float) and not math.isfinite(x):
@@ -268,5 +269,5 @@ def write_results(
         provenance=prov,
     )
     path = out_dir / "result.json"
-    atomic_write(path, json.dumps(_jsonable(payload), indent=2))
+    atomic_write(path, json.dumps(jsonable(payload), indent=2))
     return path

@@ -36,6 +36,9 @@ class PyramidMonteCarlo:
             Table 5.9); a 0 entry is off.
         false_star_rate: mean false stars per scene (the thesis ran none).
         tolerance_arcsec: δθ [″] (§5.4.2: 170).
+        max_false_match: accept an identification only if its false-match probability is
+            below this (``PyramidConfig.max_false_match``; issue 11); 0: no acceptance test.
+        mirror_test: refuse mirror-image skies (``PyramidConfig.mirror_test``).
         checkpoint_dir: folder for the chunk files (resume / extend); "": none.
         identifier: "jax" (``starid.identify``, batched) or "reference" (the numpy oracle;
             same outcomes, ~20× slower).
@@ -58,6 +61,8 @@ class PyramidMonteCarlo:
     colour_tolerances: tuple[float, ...] = ()
     false_star_rate: float = 0.0
     tolerance_arcsec: float = 170.0
+    max_false_match: float = 0.0
+    mirror_test: bool = False
     checkpoint_dir: str = ""
     identifier: str = "jax"
     curves: str = "analytic"
@@ -72,6 +77,8 @@ class PyramidMonteCarlo:
             )
         if self.curves not in ("analytic", "image"):
             raise ValueError(f"curves must be 'analytic' or 'image', not {self.curves!r}")
+        if not 0 <= self.max_false_match <= 1:
+            raise ValueError(f"max_false_match must be in [0, 1], not {self.max_false_match}")
         if not self.centroid_noise_scale > 0:
             raise ValueError(f"centroid_noise_scale must be > 0, not {self.centroid_noise_scale}")
 
@@ -96,6 +103,8 @@ class PyramidMonteCarlo:
             mirror_check_all_triads=self.mirror_check_all_triads,
             magnitude_tolerance=self.magnitude_tolerance if self.magnitude_tolerance > 0 else None,
             colour_tolerances=cols if any(t is not None for t in cols) else None,
+            max_false_match=self.max_false_match if self.max_false_match > 0 else None,
+            mirror_test=self.mirror_test,
         )
 
 
@@ -128,7 +137,8 @@ def run_pyramid_monte_carlo(p: PyramidMonteCarlo, seed: int) -> RunResult:
         title=f"{res.n_scenes} scenes, {p.order} order, {cfg.kernel_kind}, "
         f"max kernels {cfg.max_kernels or '∞'}, mirror all triads "
         f"{cfg.mirror_check_all_triads}, tol V {cfg.magnitude_tolerance}, "
-        f"colours {cfg.colour_tolerances}, false stars {p.false_star_rate:g}",
+        f"colours {cfg.colour_tolerances}, false stars {p.false_star_rate:g}"
+        + (f", accepted at P < {p.max_false_match:g}" if p.max_false_match > 0 else ""),
     )
     ax.title.set_fontsize(7)
     fig.tight_layout()

@@ -279,3 +279,13 @@ def test_every_shipped_config_passes_the_strict_parser(path, tmp_path):
         placed = place_outputs(params, tmp_path, str(path))
         if getattr(placed, "checkpoint_dir", ""):
             assert Path(placed.checkpoint_dir).is_relative_to(tmp_path)
+
+
+def test_monte_carlo_acceptance_threshold_is_checked():
+    from startrack_jax.runners.montecarlo import PyramidMonteCarlo
+
+    with pytest.raises(ConfigError, match="max_false_match must be in"):
+        parse_params(PyramidMonteCarlo, dict(max_false_match=2.0), "cfg")
+    p = parse_params(PyramidMonteCarlo, dict(max_false_match=1e-3, mirror_test=True), "cfg")
+    assert p.pyramid().max_false_match == 1e-3 and p.pyramid().mirror_test
+    assert PyramidMonteCarlo().pyramid().max_false_match is None

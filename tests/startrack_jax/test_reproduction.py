@@ -124,14 +124,50 @@ def test_report_redoes_the_comparison_from_saved_results(tmp_path, fake, capsys)
 
 
 def test_report_without_saved_results_is_a_usage_error(tmp_path, fake, capsys):
-    _config(tmp_path / "exp", "a", AGREE)
-    assert (
-        main(
-            ["report", "--results", str(tmp_path / "none"), "--experiments", str(tmp_path / "exp")]
-        )
-        == 2
-    )
-    assert "no saved result" in capsys.readouterr().err
+    exp = tmp_path / "exp"
+    _config(exp, "a", AGREE)
+    assert main(["report", "--results", str(tmp_path / "none"), "--experiments", str(exp)]) == 2
+    assert "no such results folder or reproduction.json" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert main(["report", "--results", str(tmp_path / "empty"), "--experiments", str(exp)]) == 2
+    assert "no current saved result for" in capsys.readouterr().err
+
+
+def test_report_combines_full_runs_with_a_saved_report(tmp_path, fake, capsys):
+    """Per experiment the first full result among the sources, else the first quick one; a
+    reproduction.json is a source (its records keep quantities and provenance); a saved result
+    whose [params] changed is stale and refused."""
+    exp = tmp_path / "exp"
+    cfg_a = _config(exp, "a", AGREE)
+    _config(exp, "b", DIFFERS)
+    for cfg in (cfg_a, exp / "b.toml"):
+        cfg.write_text(cfg.read_text() + "[params]\nn = 1\n[quick]\nn = 2\n")
+    quick, full = tmp_path / "quick", tmp_path / "full"
+    assert main(["reproduce", "--quick", "--experiments", str(exp), "--out", str(quick)]) == 0
+    assert main(["run", str(cfg_a), "--out", str(full)]) == 0
+    capsys.readouterr()
+    sources = ["--results", str(full), "--results", str(quick / "reproduction.json")]
+    write = tmp_path / "docs" / "REPRODUCTION.md"
+    argv = ["report", *sources, "--experiments", str(exp), "--write", str(write)]
+    assert main(argv) == 0
+    md = write.read_text()
+    assert "1 experiments run at their full settings and 1 at their `--quick` settings" in md
+    assert "b.toml` (*quick*) |" in md and "a.toml` |" in md
+    records = json.loads((write.parent / "reproduction.json").read_text())["experiments"]
+    assert [r["quick"] for r in records] == [False, True]
+    # the written report is itself a source: the same report again from it alone
+    again = tmp_path / "again" / "REPRODUCTION.md"
+    argv = ["report", "--results", str(write.parent / "reproduction.json"), "--write", str(again)]
+    assert main([*argv, "--experiments", str(exp)]) == 0
+    assert again.read_text() == md
+    # a changed full [params]: the full result is stale; the quick one still fits its [quick]
+    cfg_a.write_text(cfg_a.read_text().replace("n = 1", "n = 3"))
+    assert main(["report", *sources, "--experiments", str(exp), "--write", str(write)]) == 0
+    assert "a's saved result is stale" in capsys.readouterr().err
+    assert "a.toml` (*quick*)" in write.read_text()
+    cfg_a.write_text(cfg_a.read_text().replace("n = 2", "n = 4"))  # and the quick one too
+    assert main(["report", *sources, "--experiments", str(exp), "--write", str(write)]) == 2
+    assert "no current saved result for" in capsys.readouterr().err
 
 
 def test_committed_report_is_current():
@@ -144,6 +180,17 @@ def test_committed_report_is_current():
     records = json.loads((ROOT / "docs" / "reproduction.json").read_text())["experiments"]
     assert sorted(Path(r["config"]).name for r in records) == [p.name for p in EXPERIMENTS]
     assert not [r for rec in records for r in rec["rows"] if r["status"] == "fails"]
+
+
+def test_committed_report_follows_from_its_saved_quantities(tmp_path, monkeypatch):
+    """The committed report is exactly what `startrack report` makes of the quantities saved in
+    docs/reproduction.json and the current configs: no row was edited by hand, every saved
+    result is current (its config's [params] and seed), and none is lost with a results folder."""
+    monkeypatch.chdir(ROOT)  # configs are named by their path relative to the repository
+    write = tmp_path / "REPRODUCTION.md"
+    argv = ["report", "--results", "docs/reproduction.json", "--write", str(write)]
+    assert main(argv) == 0
+    assert write.read_text() == (ROOT / "docs" / "REPRODUCTION.md").read_text()
 
 
 def test_readme_table_matches_the_report():
