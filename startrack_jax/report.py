@@ -74,19 +74,40 @@ def is_current(config: ExperimentConfig, saved: dict[str, Any]) -> bool:
     return prov.get("seed") == config.seed and prov.get("params") == _normalised(params)
 
 
+def _checked(saved: Any, where: str) -> dict[str, Any]:
+    """``saved`` if it has what the report reads (numeric quantities; provenance with quick,
+    seed, params and finished), else a UsageError naming ``where``."""
+    try:
+        prov = saved["provenance"]
+        ok = isinstance(prov["quick"], bool) and isinstance(prov["finished"], str)
+        ok = ok and "seed" in prov and isinstance(prov["params"], dict)
+        ok = ok and all(isinstance(float(v), float) for v in saved["quantities"].values())
+    except (KeyError, TypeError, ValueError, AttributeError):
+        ok = False
+    if not ok:
+        raise UsageError(f"{where}: not a saved result (quantities and provenance)")
+    return saved
+
+
 def _saved_in(source: Path, name: str) -> dict[str, Any] | None:
     """Experiment ``name``'s saved result in ``source``: a results folder (its
     ``<name>/result.json``) or a ``reproduction.json``; None when it holds none."""
     if source.is_dir():
         path = source / name / "result.json"
-        return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else None
+        if not path.is_file():
+            return None
+        try:
+            return _checked(json.loads(path.read_text(encoding="utf-8")), str(path))
+        except ValueError as err:
+            raise UsageError(f"{path}: not valid JSON ({err})") from None
     if not source.is_file():
         raise UsageError(f"{source}: no such results folder or reproduction.json")
     try:
         records = json.loads(source.read_text(encoding="utf-8"))["experiments"]
+        record = next((r for r in records if r["name"] == name and "saved" in r), None)
     except (ValueError, KeyError, TypeError) as err:
         raise UsageError(f"{source}: not a reproduction.json ({err})") from None
-    return next((r["saved"] for r in records if r["name"] == name and "saved" in r), None)
+    return None if record is None else _checked(record["saved"], f"{source} ({name})")
 
 
 def choose_saved(

@@ -131,6 +131,18 @@ def test_report_without_saved_results_is_a_usage_error(tmp_path, fake, capsys):
     (tmp_path / "empty").mkdir()
     assert main(["report", "--results", str(tmp_path / "empty"), "--experiments", str(exp)]) == 2
     assert "no current saved result for" in capsys.readouterr().err
+    bad = tmp_path / "bad"
+    (bad / "a").mkdir(parents=True)
+    for text, match in [
+        ("{", "not valid JSON"),
+        ('{"quantities": {"rate": "x"}, "provenance": {}}', "not a saved result"),
+    ]:
+        (bad / "a" / "result.json").write_text(text)
+        assert main(["report", "--results", str(bad), "--experiments", str(exp)]) == 2
+        assert match in capsys.readouterr().err
+    (bad / "reproduction.json").write_text('{"experiments": [{"name": "a", "saved": 1}]}')
+    argv = ["report", "--results", str(bad / "reproduction.json"), "--experiments", str(exp)]
+    assert main(argv) == 2 and "not a saved result" in capsys.readouterr().err
 
 
 def test_report_combines_full_runs_with_a_saved_report(tmp_path, fake, capsys):
