@@ -13,8 +13,7 @@ row pass, 32 × 34 background grid less 64, threshold μ + 5σ, 8-connected clus
 Rendering = stars at random pixel positions with V uniform on [2, 5] through the §4.4
 STAR-1000 camera (``star1000_camera``, 240 e⁻ column FPN):
 
-- JAX: ``startrack_jax.sensor.render.render_pixels`` (its shot noise from
-  ``sensor.shot_noise.poisson_counts``' CPU default, numpy's sampler through a callback);
+- JAX: ``startrack_jax.sensor.render.render_pixels``;
 - numpy: an equivalent plain-numpy renderer written here (erf stamps, Poisson shot noise of
   signal + dark current, read noise, pixel/column offsets, ADC rounding and clipping; no PRNU,
   non-linearity or ADC code errors), which does the same per-pixel work.

@@ -4,10 +4,8 @@ app. B.2).
 Rendering (``camera``, ``rendering``): a ``Camera`` (the §4.4 STAR-1000 ``star1000_camera``, the
 §3.6 Foveon ``foveon_camera``), its fixed pattern ``SensorState`` (``sensor_state``), a
 ``StarField`` working catalogue, ``render`` (noisy ADU frames + truth), ``expected_image``
-(noiseless, differentiable); ``shot_noise.poisson_counts`` (the frames' Poisson counts,
-numpy's sampler on a CPU, jax's on accelerators). ``curves``: Figs 4.6–4.9 measured on
-rendered frames, as ``observe.ObservationCurves``. ``night_test``: the §3.6 Cygnus test,
-Tables 3.3–3.4.
+(noiseless, differentiable). ``curves``: Figs 4.6–4.9 measured on rendered frames, as
+``observe.ObservationCurves``. ``night_test``: the §3.6 Cygnus test, Tables 3.3–3.4.
 Processing (``processing``, ``segmentation``): column bias, background, extraction, centroids.
 """
 
@@ -39,4 +37,3 @@ from .rendering import render as render
 from .rendering import render_pixels as render_pixels
 from .rendering import sample_electrons as sample_electrons
 from .rendering import star_electrons as star_electrons
-from .shot_noise import poisson_counts as poisson_counts

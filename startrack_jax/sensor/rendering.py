@@ -36,7 +36,6 @@ from ..catalog import StarTable
 from ..projection import CameraGeometry, vector_to_pixel
 from .camera import SUN_TEMPERATURE_K, Camera
 from .fixed_pattern import SensorState, sensor_state
-from .shot_noise import Sampler, poisson_counts
 
 DEFAULT_DEVICE_KEY = 20170801  # the device a ``state=None`` render uses (a fixed pattern)
 
@@ -257,21 +256,16 @@ def expected_image(
 
 
 def sample_electrons(
-    camera: Camera,
-    state: SensorState,
-    signal_e: Float[ArrayLike, "P ny nx"],
-    key: jax.Array,
-    sampler: Sampler | None = None,
+    camera: Camera, state: SensorState, signal_e: Float[ArrayLike, "P ny nx"], key: jax.Array
 ) -> Float[Array, "P ny nx"]:
     """Electrons at the pixel output (Eq. B.12 with noise), ``(P, ny, nx)``:
-    Poisson(a_ij (signal + sky t) + c_ij t) (Eq. B.7, B.11; ``shot_noise.poisson_counts``,
-    whose ``sampler`` is numpy's on a CPU and jax's elsewhere unless given), pixel non-linearity
+    Poisson(a_ij (signal + sky t) + c_ij t) (Eq. B.7, B.11), pixel non-linearity
     N − β N²/FW and full-well clip (B.2.10), + read noise N(0, σ_r²) + b_ij + column offset.
     ``signal_e`` is the mean photo-electron image without PRNU (``expected_image``)."""
     k_shot, k_read = jax.random.split(key)
     t = camera.exposure_s
     mean = state.gain * (signal_e + camera.sky_e_s[:, None, None] * t) + state.dark_e_s * t
-    n = poisson_counts(k_shot, jnp.maximum(mean, 0.0), sampler)
+    n = jax.random.poisson(k_shot, jnp.maximum(mean, 0.0), mean.shape).astype(float)
     fw = camera.full_well_e
     n = jnp.minimum(n - camera.pixel_nonlinearity * n * n / fw, fw)
     return (
