@@ -161,10 +161,11 @@ def _report(args: argparse.Namespace) -> int:
 
     paths = _configs(args.experiments)
     sources = [Path(s) for s in args.results or ["results"]]
+    opened = {s: report.open_source(s) for s in sources}  # each read once, in order
     records, finished = [], []
     for path in paths:
         config = load_config(path)
-        saved, stale = report.choose_saved(config, sources)
+        saved, stale = report.choose_saved(config, opened)
         for source in stale:
             print(
                 f"startrack: {source}: {config.name}'s saved result is stale (its [params] "

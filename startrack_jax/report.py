@@ -89,35 +89,44 @@ def _checked(saved: Any, where: str) -> dict[str, Any]:
     return saved
 
 
-def _saved_in(source: Path, name: str) -> dict[str, Any] | None:
-    """Experiment ``name``'s saved result in ``source``: a results folder (its
-    ``<name>/result.json``) or a ``reproduction.json``; None when it holds none."""
+def open_source(source: Path) -> Path | dict[str, Any]:
+    """A results source as ``choose_saved`` reads it: a results folder stays its path (one
+    ``<name>/result.json`` read per experiment); a ``reproduction.json`` is read once, into
+    its saved results by experiment name."""
     if source.is_dir():
-        path = source / name / "result.json"
-        if not path.is_file():
-            return None
-        try:
-            return _checked(json.loads(path.read_text(encoding="utf-8")), str(path))
-        except ValueError as err:
-            raise UsageError(f"{path}: not valid JSON ({err})") from None
+        return source
     if not source.is_file():
         raise UsageError(f"{source}: no such results folder or reproduction.json")
     try:
         records = json.loads(source.read_text(encoding="utf-8"))["experiments"]
-        record = next((r for r in records if r["name"] == name and "saved" in r), None)
+        return {r["name"]: r["saved"] for r in records if "saved" in r}
     except (ValueError, KeyError, TypeError) as err:
         raise UsageError(f"{source}: not a reproduction.json ({err})") from None
-    return None if record is None else _checked(record["saved"], f"{source} ({name})")
+
+
+def _saved_in(source: Path, opened: Path | dict[str, Any], name: str) -> dict[str, Any] | None:
+    """Experiment ``name``'s saved result in ``source`` (``opened`` by ``open_source``); None
+    when it holds none."""
+    if isinstance(opened, dict):
+        return _checked(opened[name], f"{source} ({name})") if name in opened else None
+    path = opened / name / "result.json"
+    if not path.is_file():
+        return None
+    try:
+        return _checked(json.loads(path.read_text(encoding="utf-8")), str(path))
+    except ValueError as err:
+        raise UsageError(f"{path}: not valid JSON ({err})") from None
 
 
 def choose_saved(
-    config: ExperimentConfig, sources: list[Path]
+    config: ExperimentConfig, sources: dict[Path, Path | dict[str, Any]]
 ) -> tuple[dict[str, Any] | None, list[str]]:
     """The saved result the report uses for ``config`` (the first full one among ``sources``,
-    else the first quick one; None if there is none) and the sources whose result is stale."""
+    each ``open_source``'d, in order; else the first quick one; None if there is none) and
+    the sources whose result is stale."""
     found, stale = [], []
-    for source in sources:
-        saved = _saved_in(source, config.name)
+    for source, opened in sources.items():
+        saved = _saved_in(source, opened, config.name)
         if saved is not None and is_current(config, saved):
             found.append(saved)
         elif saved is not None:
