@@ -39,6 +39,7 @@ class PyramidMonteCarlo:
         max_false_match: accept an identification only if its false-match probability is
             below this (``PyramidConfig.max_false_match``; issue 11); 0: no acceptance test.
         mirror_test: refuse mirror-image skies (``PyramidConfig.mirror_test``).
+        position_check: candidates near the triad's prediction (``PyramidConfig.position_check``).
         checkpoint_dir: folder for the chunk files (resume / extend); "": none.
         identifier: "jax" (``starid.identify``, batched) or "reference" (the numpy oracle;
             same outcomes, ~20× slower).
@@ -63,6 +64,7 @@ class PyramidMonteCarlo:
     tolerance_arcsec: float = 170.0
     max_false_match: float = 0.0
     mirror_test: bool = False
+    position_check: bool = False
     checkpoint_dir: str = ""
     identifier: str = "jax"
     curves: str = "analytic"
@@ -105,6 +107,7 @@ class PyramidMonteCarlo:
             colour_tolerances=cols if any(t is not None for t in cols) else None,
             max_false_match=self.max_false_match if self.max_false_match > 0 else None,
             mirror_test=self.mirror_test,
+            position_check=self.position_check,
         )
 
 

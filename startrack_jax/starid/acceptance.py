@@ -26,7 +26,7 @@ import math
 import numpy as np
 from scipy import stats
 
-from .config import ARCSEC
+from .config import ARCSEC, COLLINEAR, POSITION_FACTOR
 
 
 def chance_identification_probability(n_catalogue: int, tolerance_arcsec: float) -> float:
@@ -54,4 +54,26 @@ def pyramid_false_match(
     return float(min(1.0, n_tried * stats.binom.sf(k - 1, n - n_pyr, p)))
 
 
-__all__ = ["chance_identification_probability", "pyramid_false_match"]
+def proper_match(v: np.ndarray, catalog_vectors: np.ndarray, local: np.ndarray) -> bool:
+    """Whether the identified stars fit the sky with a rotation, not a reflection:
+    det(Σ b rᵀ) > ``COLLINEAR`` over the identified entries (``reference`` step 8)."""
+    got = local >= 0
+    return bool(np.linalg.det(v[got].T @ catalog_vectors[local[got]]) > COLLINEAR)
+
+
+def near_prediction(
+    observed: np.ndarray, attitude: np.ndarray, catalog_vectors: np.ndarray, delta: float
+) -> np.ndarray:
+    """``reference`` step 7's position check: whether each catalogue star ``(m, 3)`` lies
+    within ``POSITION_FACTOR`` · δθ [rad] of the observed direction ``(3,)`` under the
+    attitude ``(3, 3)`` (rows: tracker axes in the catalogue frame); ``(m,)`` bool."""
+    cosine = (catalog_vectors @ attitude.T) @ observed
+    return cosine >= math.cos(min(POSITION_FACTOR * delta, math.pi))
+
+
+__all__ = [
+    "chance_identification_probability",
+    "near_prediction",
+    "proper_match",
+    "pyramid_false_match",
+]

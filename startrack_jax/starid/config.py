@@ -21,6 +21,14 @@ COLLINEAR = 1e-12
 # per value, v01) has its best success rate at δθ = 190″ for σ ≈ 70″ (k = 1.92), and the
 # thesis' 170″ (k = 1.72) within 3σ of it; 1.9 rounds the best.
 K_PAIR = 1.9
+# position check (``PyramidConfig.position_check``): a candidate must lie within this many δθ of
+# the direction the identified triad predicts for it. δθ = K σ_pair bounds a difference of two
+# centroid errors; a correct candidate's offset from its prediction is one too (its own error
+# and the triad's predicted position, whose error is at most σ_pair inside the triad's span),
+# so a correct one falls outside 2δθ with probability ≤ exp(−2K²): 3e-3 at the thesis' 170″
+# (K ≈ 1.72), 7e-4 at K_PAIR. A candidate on the *other* crossing of the separation bands
+# (the triad's reflection of the observed position) lies degrees away.
+POSITION_FACTOR = 2.0
 
 
 class Status(IntEnum):
@@ -51,6 +59,14 @@ class PyramidConfig:
             0.9 for B−V, V−I); None: no colour filter.
         min_sep_deg: smallest usable separation [deg] of an observed pair; None: the
             database's (0.03 × FOV diagonal by default).
+        max_false_match: accept a confirmed kernel only if its false-match probability is
+            below this (``acceptance``; not in the thesis); None: off.
+        mirror_test: refuse a match whose stars fit the sky only reflected, and report a
+            scene identified only mirrored as ``MIRROR_IMAGE`` (not in the thesis).
+        position_check: a candidate of the confirmation and the remaining stars (steps 6–7)
+            must also lie within ``POSITION_FACTOR`` δθ of the direction the identified triad
+            predicts for it (not in the thesis: separations to three stars are met at two
+            crossings, the second a reflection of the first).
     """
 
     tolerance_arcsec: float = 170.0
@@ -62,6 +78,7 @@ class PyramidConfig:
     min_sep_deg: float | None = None
     max_false_match: float | None = None
     mirror_test: bool = False
+    position_check: bool = False
 
     def __post_init__(self) -> None:
         if not self.tolerance_arcsec > 0:
@@ -162,4 +179,12 @@ class Tolerances(eqx.Module):
     min_sep: Float[ArrayLike, ""]
 
 
-__all__ = ["ARCSEC", "COLLINEAR", "K_PAIR", "PyramidConfig", "Status", "Tolerances"]
+__all__ = [
+    "ARCSEC",
+    "COLLINEAR",
+    "K_PAIR",
+    "POSITION_FACTOR",
+    "PyramidConfig",
+    "Status",
+    "Tolerances",
+]

@@ -16,7 +16,8 @@ import jax.numpy as jnp
 from jax import lax
 from jaxtyping import Array
 
-from .config import COLLINEAR, PyramidConfig, Tolerances
+from ..attitude import wahba_svd
+from .config import COLLINEAR, POSITION_FACTOR, PyramidConfig, Tolerances
 from .device_database import DeviceDatabase, device_kvector_window
 
 BIN_MARGIN = 1e-9  # [rad] widening of a θ-bin query (arccos rounding is ~1e-16 rad)
@@ -291,6 +292,11 @@ def confirm(
     ok &= is_pair(db, big_j, cand, lo_j[:, None], hi_j[:, None])
     ok &= is_pair(db, big_k, cand, lo_k[:, None], hi_k[:, None])
     ok &= passes(sc.m[:, None], db.magnitudes[cand], magnitude_tolerance(config, tol))
+    if config.position_check:  # reference step 7: near the direction the triad predicts
+        triad = jnp.stack([i, j, k])
+        att = wahba_svd(sc.v[triad], db.vectors[tri], jnp.ones(3, sc.v.dtype))
+        cosine = jnp.einsum("ndj,ij,ni->nd", db.vectors[cand], att, sc.v)
+        ok &= cosine >= jnp.cos(jnp.minimum(POSITION_FACTOR * tol.pair, math.pi))
     unique = jnp.sum(ok, axis=1) == 1
     pick = jnp.take_along_axis(cand, jnp.argmax(ok, axis=1)[:, None], 1)[:, 0]
     found = jnp.where(unique, pick, -1).astype(jnp.int32)

@@ -42,6 +42,11 @@ Algorithm (n = number of valid observed stars; i, j, k, r index the observed lis
 7. Remaining stars: every other observed star gets its unique candidate as in step 6 (against
    the identified triad), or −1 if it has none or several. A catalogue star claimed by several
    observed stars is withdrawn from all of them except a pyramid star (i, j, k, r) holding it.
+   With ``position_check`` (not in the thesis) the candidates of steps 6 and 7 must also lie
+   within ``POSITION_FACTOR`` · δθ of the direction A_t R the triad predicts (A_t: the
+   Wahba/SVD attitude of the three triad stars; ``near_prediction``) before uniqueness is
+   judged: three separations are also met at the crossing reflected through the triad, and
+   one such star, degrees from where it is seen, can pull the attitude of step 9 by degrees.
 8. Acceptance (not in the thesis; off unless ``max_false_match`` is set): the confirmed
    kernel's false-match probability P (``acceptance``: k stars identified beyond the pyramid's
    3 or 4, of the n − 3 or n − 4 others, T = kernels tried so far, this one included) must be
@@ -84,7 +89,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..attitude import estimate_attitude
-from .acceptance import pyramid_false_match
+from .acceptance import near_prediction, proper_match, pyramid_false_match
 from .config import ARCSEC, COLLINEAR, PyramidConfig, Status
 from .kernels import kernel_sequence
 from .kvector import kvector_query
@@ -254,9 +259,14 @@ class _Scene:
         return tri[(s_cat == s_obs) & (s_cat != 0)]
 
     def star_candidates(
-        self, r: int, obs: tuple[int, int, int], cat: tuple[int, int, int]
+        self,
+        r: int,
+        obs: tuple[int, int, int],
+        cat: tuple[int, int, int],
+        triad_attitude: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Catalogue stars matching observed star r's separations to the identified triad."""
+        """Catalogue stars matching observed star r's separations to the identified triad (and,
+        given the triad's attitude, lying near the direction it predicts: step 7)."""
         cand = None
         for o, s in zip(obs, cat, strict=True):
             p = self.partners(o, r, s)
@@ -264,6 +274,8 @@ class _Scene:
             if len(cand) == 0:
                 return cand
         ok = _passes(self.m[r], self.db.magnitudes[cand], self.config.magnitude_tolerance)
+        if triad_attitude is not None:
+            ok &= near_prediction(self.v[r], triad_attitude, self.db.vectors[cand], self.delta)
         return cand[ok]
 
 
@@ -274,13 +286,6 @@ def valid_entries(vectors, magnitudes, mask, config: PyramidConfig) -> np.ndarra
     if config.magnitude_tolerance is not None:
         ok &= np.isfinite(magnitudes)
     return ok
-
-
-def proper_match(v: np.ndarray, catalog_vectors: np.ndarray, local: np.ndarray) -> bool:
-    """Whether the identified stars fit the sky with a rotation, not a reflection:
-    det(Σ b rᵀ) > ``COLLINEAR`` over the identified entries (step 8)."""
-    got = local >= 0
-    return bool(np.linalg.det(v[got].T @ catalog_vectors[local[got]]) > COLLINEAR)
 
 
 def identify_scene(
@@ -366,10 +371,13 @@ def _identify_once(
         r_conf = -1
         if n > 3:
             found = {}
+            triad = None
+            if config.position_check:
+                triad = estimate_attitude(v[[i, j, k]], database.vectors[list(cat)])
             for r in range(n):
                 if r in (i, j, k):
                     continue
-                cand = sc.star_candidates(r, (i, j, k), cat)
+                cand = sc.star_candidates(r, (i, j, k), cat, triad)
                 if len(cand) == 1:
                     found[r] = int(cand[0])
                     if r_conf < 0:

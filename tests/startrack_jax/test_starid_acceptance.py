@@ -1,7 +1,8 @@
 """Acceptance by the false-match probability and the mirror test (reference steps 8 and the
-mirror test): the batched identifier equals the reference, P matches scipy's binomial, a
-mirrored sky is reported as MIRROR_IMAGE exactly where the true sky is identified, and
-random-point scenes are not accepted more often than the threshold allows."""
+mirror test) and the position check (step 7): the batched identifier equals the reference, P
+matches scipy's binomial, a mirrored sky is reported as MIRROR_IMAGE exactly where the true sky
+is identified, random-point scenes are not accepted more often than the threshold allows, and a
+star at the reflected crossing of the separation bands is identified only without the check."""
 
 from __future__ import annotations
 
@@ -14,11 +15,14 @@ import pytest
 from scipy import stats
 
 from startrack_jax import observe as ob
+from startrack_jax.attitude import estimate_attitude
 from startrack_jax.presets import thesis_setup
-from startrack_jax.starid import PyramidConfig, Status, identify, identify_reference
+from startrack_jax.starid import PyramidConfig, Status, build_database, identify, identify_reference
 from startrack_jax.starid import pyramid as pyr
+from startrack_jax.starid.config import ARCSEC, POSITION_FACTOR
 
 from .test_starid_pyramid import assert_same
+from .test_starid_reference import _working
 
 CONFIG = dataclasses.replace(
     PyramidConfig.v03(), colour_tolerances=None, max_false_match=1e-3, mirror_test=True
@@ -46,15 +50,57 @@ def _mirrored(scenes: ob.Scenes) -> ob.Scenes:
     )
 
 
-def test_batched_equals_reference(setup):
+@pytest.mark.parametrize("position_check", [False, True])
+def test_batched_equals_reference(setup, position_check):
+    cfg = dataclasses.replace(CONFIG, position_check=position_check)
     sc, _ = ob.simulate(setup.index, setup.observation, jax.random.PRNGKey(5), 120)
-    for scenes in (sc, _mirrored(sc), _random_points(60, 10, 1)):
-        out = identify(setup.database, scenes, CONFIG)
-        ref = identify_reference(setup.database, scenes, CONFIG)
+    false_stars = dataclasses.replace(setup.observation, false_stars=ob.FalseStars(rate=3.0))
+    fs, _ = ob.simulate(setup.index, false_stars, jax.random.PRNGKey(8), 120)
+    for scenes in (sc, fs, _mirrored(sc), _random_points(60, 10, 1)):
+        out = identify(setup.database, scenes, cfg)
+        ref = identify_reference(setup.database, scenes, cfg)
         assert_same(ref, out)
         np.testing.assert_allclose(
             pyr.as_numpy(out)["false_match"], ref.false_match, rtol=1e-9, atol=1e-300
         )
+        if position_check:  # every non-triad identity lies near the triad's prediction
+            got = pyr.as_numpy(out)
+            for s in np.flatnonzero(got["status"] == Status.IDENTIFIED):
+                triad = got["kernels"][s, :3]
+                ids = got["ids"][s]
+                v = np.asarray(scenes.vectors[s])
+                att = estimate_attitude(v[triad], setup.database.vectors[ids[triad]])
+                rest = np.setdiff1d(np.flatnonzero(ids >= 0), triad)
+                cos = np.einsum("ni,ij,nj->n", v[rest], att, setup.database.vectors[ids[rest]])
+                assert np.all(cos >= math.cos(POSITION_FACTOR * cfg.tolerance_arcsec * ARCSEC))
+
+
+def _tangent(x_deg, y_deg):
+    v = np.stack([np.tan(np.radians(x_deg)), np.tan(np.radians(y_deg)), np.ones(len(x_deg))], 1)
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def test_position_check_refuses_the_reflected_crossing():
+    """A nearly collinear triad I, J, K (J 36″ off the line through I and K) and a confirming
+    star C are seen where they are; the one other observed star F sits at the reflection of
+    catalogue star R through the triad's line, so F's separations to the triad match R's within
+    60″ (< δθ = 170″) though F is 6° from R's direction. Without the check F is identified as
+    R and the attitude pulled by degrees; with it F is left unidentified and the attitude is
+    the truth (the identity here)."""
+    x = np.array([-5.0, 0.0, 6.0, -2.0, 2.0])  # I, J, K, C, R
+    y = np.array([0.0, 0.01, 0.0, -4.0, 3.0])
+    db = build_database(_working(_tangent(x, y)), 25.457)
+    seen = _tangent(np.array([-5.0, 0.0, 6.0, -2.0, 2.0]), np.array([0.0, 0.01, 0.0, -4.0, -3.0]))
+    scenes = ob.Scenes.from_arrays(seen[None], np.full((1, 5), 4.0), np.ones((1, 5), bool))
+    base = PyramidConfig(max_kernels=15, mirror_check_all_triads=True)
+    for check, want_f, gross in ((False, 4, True), (True, -1, False)):
+        cfg = dataclasses.replace(base, position_check=check)
+        for out in (pyr.as_numpy(identify(db, scenes, cfg)), identify_reference(db, scenes, cfg)):
+            out = out if isinstance(out, dict) else dataclasses.asdict(out)
+            assert out["status"][0] == Status.IDENTIFIED
+            np.testing.assert_array_equal(out["ids"][0], [0, 1, 2, 3, want_f])
+            error = np.degrees(np.arccos(np.clip((np.trace(out["attitudes"][0]) - 1) / 2, -1, 1)))
+            assert (error > 1.0) == gross
 
 
 def test_mirror_image_exactly_where_the_true_sky_is_identified(setup):
