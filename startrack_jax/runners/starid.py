@@ -273,6 +273,8 @@ class IdentificationAccuracy:
         tolerance_arcsec: δθ [″].
         double_radius_arcsec: close-double radius [″].
         chunk: scenes per simulate/identify call.
+        max_false_match, mirror_test, position_check: the trust layer (``PyramidConfig``'s;
+            max_false_match 0 = off).
     """
 
     n_scenes: int = 100_000
@@ -282,10 +284,23 @@ class IdentificationAccuracy:
     tolerance_arcsec: float = 170.0
     double_radius_arcsec: float = 340.0
     chunk: int = 10000
+    max_false_match: float = 0.0
+    mirror_test: bool = False
+    position_check: bool = False
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.max_false_match <= 1:
+            raise ValueError(f"max_false_match must be in [0, 1], not {self.max_false_match}")
 
 
 def run_identification_accuracy(p: IdentificationAccuracy, seed: int) -> RunResult:
-    cfg = dataclasses.replace(PyramidConfig.v03(), tolerance_arcsec=p.tolerance_arcsec)
+    cfg = dataclasses.replace(
+        PyramidConfig.v03(),
+        tolerance_arcsec=p.tolerance_arcsec,
+        max_false_match=p.max_false_match or None,
+        mirror_test=p.mirror_test,
+        position_check=p.position_check,
+    )
     setup = thesis_setup("magnitude", cfg, tolerance_arcsec=p.tolerance_arcsec)
     pitch_arcsec = setup.observation.pixel_pitch * 180 * 3600 / math.pi
     curves = ob.plain_curves(

@@ -5,6 +5,7 @@ is NaN or ±inf counts as masked, in both identifiers, and masked entries never 
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from types import SimpleNamespace
@@ -27,6 +28,9 @@ CONFIGS = {
     "v01": PyramidConfig(max_kernels=60, mirror_check_all_triads=False),
     "v03": PyramidConfig.v03(),
     "ps": PyramidConfig(kernel_kind="PS", max_kernels=40, magnitude_tolerance=0.9),
+    "trusted": dataclasses.replace(
+        PyramidConfig.v03(), max_false_match=1e-3, mirror_test=True, position_check=True
+    ),
 }
 
 
