@@ -17,6 +17,13 @@ hypotheses the search looked at), 1 when k = 0 (nothing beyond the pyramid check
 model ignores the clustering of catalogue stars and the real intersection's shape; the
 calibration experiment measures how far that moves it. Plain Python: the reference identifier
 (numpy, scipy: ``pyramid_false_match``) and the batched one (JAX) both take p from here.
+
+The reference's other trust rules live here too, in numpy: the whole match's handedness
+(``proper_match``, the mirror test of step 8) and the position check of step 7
+(``near_prediction``: a candidate within ``POSITION_FACTOR`` δθ of where the triad's attitude
+puts it). The position check keeps the (2δθ)² region above honest: without it a star is also
+matched at the second crossing of the three bands, the reflection of the first through the
+triad, which for a nearly collinear triad lies within δθ of all three separations too.
 """
 
 from __future__ import annotations
