@@ -90,7 +90,7 @@ def test_position_check_refuses_the_reflected_crossing():
     x = np.array([-5.0, 0.0, 6.0, -2.0, 2.0])  # I, J, K, C, R
     y = np.array([0.0, 0.01, 0.0, -4.0, 3.0])
     db = build_database(_working(_tangent(x, y)), 25.457)
-    seen = _tangent(np.array([-5.0, 0.0, 6.0, -2.0, 2.0]), np.array([0.0, 0.01, 0.0, -4.0, -3.0]))
+    seen = _tangent(x, y * np.array([1.0, 1.0, 1.0, 1.0, -1.0]))  # F: R reflected in y = 0
     scenes = ob.Scenes.from_arrays(seen[None], np.full((1, 5), 4.0), np.ones((1, 5), bool))
     base = PyramidConfig(max_kernels=15, mirror_check_all_triads=True)
     for check, want_f, gross in ((False, 4, True), (True, -1, False)):
