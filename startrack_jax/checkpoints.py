@@ -10,6 +10,9 @@ fingerprint and a lock on the folder (RELIABILITY.md).
 - Policy for a bad chunk: the run stops with ``CheckpointError`` naming the file and the
   problem (delete that file to have it recomputed); nothing is summed from it and no other
   chunk is touched. A chunk of another run (fingerprint) is refused the same way.
+- Runners whose unit of work is not such a chunk (the false-match calibration) write named
+  *records* (``record_payload``/``load_record``): the same checksum, fingerprint and policy;
+  the runner checks what its data must hold.
 - ``source_fingerprint``: SHA-256 over the source of every module of this project that the
   given root modules import, directly or not (found by parsing their ``import`` statements,
   so it does not depend on what else a process happened to import), plus the versions of
@@ -33,7 +36,7 @@ import importlib.util
 import json
 import math
 import os
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -82,6 +85,56 @@ def write_chunk(path: Path, payload: dict[str, Any]) -> None:
     atomic_write(path, json.dumps(payload))
 
 
+def _corrupt(path: Path, reason: str) -> CheckpointError:
+    return CheckpointError(
+        f"{path}: corrupt or foreign checkpoint chunk: {reason} (delete the file to recompute it)"
+    )
+
+
+def _verified_body(path: Path, fingerprint: str, keys: set[str]) -> dict[str, Any]:
+    """A checkpoint file's JSON object without its ``sha256``, after the checks every kind of
+    checkpoint shares: readable JSON, checksum, exactly ``keys`` + fingerprint, this run's
+    fingerprint."""
+    try:
+        data = json.loads(path.read_bytes())
+    except (OSError, ValueError) as err:
+        raise _corrupt(path, f"unreadable ({err})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("sha256"), str):
+        raise _corrupt(path, "no sha256")
+    body = {k: v for k, v in data.items() if k != "sha256"}
+    if hashlib.sha256(_canonical(body)).hexdigest() != data["sha256"]:
+        raise _corrupt(path, "checksum mismatch")
+    if set(body) != keys | {"fingerprint"}:
+        raise _corrupt(path, f"keys {sorted(body)}")
+    if body["fingerprint"] != fingerprint:
+        raise _corrupt(path, "it belongs to another run (fingerprint)")
+    return body
+
+
+def record_payload(fingerprint: str, name: str, data: Any) -> dict[str, Any]:
+    """The JSON object of a named checkpoint record (any JSON ``data``), with its ``sha256``:
+    for runners whose unit of work is not a Monte Carlo chunk of ``COUNT_KEYS``."""
+    body = dict(fingerprint=fingerprint, name=name, data=data)
+    return body | {"sha256": hashlib.sha256(_canonical(body)).hexdigest()}
+
+
+def load_record(path: Path, fingerprint: str, name: str, check: Callable[[Any], str | None]) -> Any:
+    """The ``data`` of a record file, after the shared checks (checksum, fingerprint), that it
+    is the record ``name`` and that ``check(data)`` finds nothing wrong (it returns the reason,
+    or None).
+
+    Raises:
+        CheckpointError: naming ``path``, for any failed check.
+    """
+    body = _verified_body(path, fingerprint, {"name", "data"})
+    if body["name"] != name:
+        raise _corrupt(path, f"it holds {body['name']!r}, not {name!r}")
+    reason = check(body["data"])
+    if reason is not None:
+        raise _corrupt(path, reason)
+    return body["data"]
+
+
 def _is_count(x: Any) -> bool:
     return isinstance(x, int) and not isinstance(x, bool) and x >= 0
 
@@ -96,24 +149,9 @@ def load_chunk(
     """
 
     def bad(reason: str) -> CheckpointError:
-        return CheckpointError(
-            f"{path}: corrupt or foreign checkpoint chunk: {reason} "
-            "(delete the file to recompute it)"
-        )
+        return _corrupt(path, reason)
 
-    try:
-        data = json.loads(path.read_bytes())
-    except (OSError, ValueError) as err:
-        raise bad(f"unreadable ({err})") from None
-    if not isinstance(data, dict) or not isinstance(data.get("sha256"), str):
-        raise bad("no sha256")
-    body = {k: v for k, v in data.items() if k != "sha256"}
-    if hashlib.sha256(_canonical(body)).hexdigest() != data["sha256"]:
-        raise bad("checksum mismatch")
-    if set(body) != {"fingerprint", "start", "stop", "counts", "histogram", "seconds"}:
-        raise bad(f"keys {sorted(body)}")
-    if body["fingerprint"] != fingerprint:
-        raise bad("it belongs to another run (fingerprint)")
+    body = _verified_body(path, fingerprint, {"start", "stop", "counts", "histogram", "seconds"})
     if (body["start"], body["stop"]) != (start, stop):
         raise bad(f"scenes {body['start']}-{body['stop']}, file name says {start}-{stop}")
     c, h, seconds = body["counts"], body["histogram"], body["seconds"]

@@ -11,21 +11,42 @@ must not be optimistic by more than 2× (issue 11). Then the Table 5.9 configura
 without acceptance at ``threshold``: success, strict (a wrong star) and gross rates. The
 identifier runs with the Table 5.9 switches plus the mirror test (``mirror_test``: a mirrored
 sky is reported as ``MIRROR_IMAGE``, so it is no answer).
+
+Every scene depends on (seed, scene index) only (the random points too: ``fold_in`` per
+scene), so with ``checkpoint_dir`` each chunk of each scene set is a checksummed record
+(``checkpoints.record_payload``) written as it is finished: an interrupted run loses only the
+chunk in progress, and a later run with a larger ``n_scenes`` reuses every chunk on disk.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import hashlib
+import json
 import math
+import re
+from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import jax
+import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
 from scipy import stats
 
 from startrack_jax import observe as ob
 from startrack_jax.attitude import attitude_error as attitude_errors
+from startrack_jax.checkpoints import (
+    folder_lock,
+    load_record,
+    open_folder,
+    record_payload,
+    source_fingerprint,
+)
+from startrack_jax.files import atomic_write
 from startrack_jax.presets import thesis_setup
 from startrack_jax.results import RunResult
 from startrack_jax.starid import PyramidConfig, Status, identify
@@ -41,7 +62,8 @@ class FalseMatchCalibration:
     scale_error: relative scale error of the "wrong scale" set.
     threshold: acceptance threshold of the before/after comparison.
     min_events: wrong answers a decade needs to count in the optimism factor.
-    chunk: scenes per simulate/identify call.
+    chunk: scenes per simulate/identify call (and per checkpoint record).
+    checkpoint_dir: folder for the chunk records (resume / extend); "": none.
     """
 
     n_scenes: int = 2_000_000
@@ -51,14 +73,23 @@ class FalseMatchCalibration:
     threshold: float = 1e-3
     min_events: int = 10
     chunk: int = 20_000
+    checkpoint_dir: str = ""
 
 
-def _random_points(rng: np.random.Generator, n: int, k: int, fov_deg: float) -> ob.Scenes:
+def _random_points(key: jax.Array, start: int, n: int, k: int, fov_deg: float) -> ob.Scenes:
+    """Scenes ``start`` … ``start + n − 1`` of k uniform points in the square FOV, magnitudes
+    uniform in [1, 5] (sorted): scene i from ``fold_in(key, i)`` alone."""
     half = math.tan(math.radians(fov_deg / 2))
-    v = np.concatenate([rng.uniform(-half, half, (n, k, 2)), np.ones((n, k, 1))], -1)
+
+    def scene(i):
+        u = jax.random.uniform(jax.random.fold_in(key, i), (k, 3), jnp.float64)
+        return u[:, :2] * (2 * half) - half, u[:, 2] * 4.0 + 1.0
+
+    xy, m = (np.asarray(a) for a in jax.vmap(scene)(jnp.arange(start, start + n)))
+    v = np.concatenate([xy, np.ones((n, k, 1))], -1)
     v /= np.linalg.norm(v, axis=-1, keepdims=True)
-    m = np.sort(rng.uniform(1.0, 5.0, (n, k)), axis=1)
     # colours unknown (NaN passes the colour filters, as for a monochrome tracker)
+    m = np.sort(m, axis=1)
     return ob.Scenes.from_arrays(v, m, np.ones((n, k), bool), np.full((n, k, 2), np.nan))
 
 
@@ -102,12 +133,75 @@ def _chunk_outcomes(setup, cfg, scenes, truth):
     return p, gross, strict, ok
 
 
+class _Records:
+    """The run's chunk records in ``checkpoint_dir`` (none where it is ""): a record on disk is
+    read and checked, a missing one computed and written at once (atomically)."""
+
+    def __init__(self, p: FalseMatchCalibration, seed: int, stack: contextlib.ExitStack):
+        h = hashlib.sha256()  # n_scenes left out: a longer run extends a shorter one's records
+        h.update(repr(dataclasses.replace(p, n_scenes=0, checkpoint_dir="")).encode())
+        h.update(f"seed {int(seed)}\n".encode())
+        h.update(source_fingerprint((__name__,)).encode())  # records of other code never mix
+        self.fingerprint = h.hexdigest()
+        self.folder = Path(p.checkpoint_dir) if p.checkpoint_dir else None
+        if self.folder is not None:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            stack.enter_context(folder_lock(self.folder))
+            info = dict(label="false-match calibration", seed=int(seed), params=repr(p))
+            open_folder(self.folder, self.fingerprint, info)
+
+    def get(self, name: str, compute: Callable[[], Any], check: Callable[[Any], str | None]):
+        if self.folder is None:
+            return compute()
+        path = self.folder / f"{re.sub(r'[^a-z0-9]+', '-', name.lower())}.json"
+        if path.exists():
+            return load_record(path, self.fingerprint, name, check)
+        data = compute()
+        atomic_write(path, json.dumps(record_payload(self.fingerprint, name, data)))
+        return data
+
+
+def _wrong_p_check(n: int) -> Callable[[Any], str | None]:
+    def check(data: Any) -> str | None:
+        if not isinstance(data, dict) or set(data) != {"scenes", "wrong_p"}:
+            return "not a {scenes, wrong_p} record"
+        if data["scenes"] != n:
+            return f"{data['scenes']!r} scenes, its range holds {n}"
+        wp = data["wrong_p"]
+        if not isinstance(wp, list) or len(wp) > n:
+            return "wrong_p is not a list of at most one P per scene"
+        if not all(isinstance(x, float | int) and 0 <= x <= 1 for x in wp):
+            return "a P outside [0, 1]"
+        return None
+
+    return check
+
+
+def _counts_check(n: int) -> Callable[[Any], str | None]:
+    def check(data: Any) -> str | None:
+        ok = isinstance(data, list) and len(data) == 4
+        ok = ok and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in data)
+        if not ok:
+            return "not four non-negative integer counts"
+        scenes, success, strict, gross = data
+        if scenes != n or success + gross > n or strict > n:
+            return f"counts {data} do not fit {n} scenes"
+        return None
+
+    return check
+
+
 def run_false_match_calibration(p: FalseMatchCalibration, seed: int) -> RunResult:
+    with contextlib.ExitStack() as stack:
+        return _calibrate(p, seed, _Records(p, seed, stack))
+
+
+def _calibrate(p: FalseMatchCalibration, seed: int, records: _Records) -> RunResult:
     base = dataclasses.replace(PyramidConfig.v03(), mirror_test=True)
     setup = thesis_setup("magnitude", base)
     fov = setup.observation.fov_deg
-    rng = np.random.default_rng(seed)
     key = jax.random.PRNGKey(seed)
+    points_key = jax.random.fold_in(key, 0x504F494E)  # "POIN": apart from the simulator's
     noisy = dataclasses.replace(
         setup.observation, false_stars=ob.FalseStars(rate=p.false_star_rate)
     )
@@ -120,23 +214,32 @@ def run_false_match_calibration(p: FalseMatchCalibration, seed: int) -> RunResul
         return _rescaled(scenes, 1 + p.scale_error), truth
 
     sets = {
-        "random points": lambda s, n: (_random_points(rng, n, p.n_points, fov), None),
+        "random points": lambda s, n: (_random_points(points_key, s, n, p.n_points, fov), None),
         "mirrored sky": lambda s, n: (_mirrored(simulated(setup.observation, s, n)[0]), None),
         f"scale {1 + p.scale_error:g}": rescaled,
         f"false stars {p.false_star_rate:g}": lambda s, n: simulated(noisy, s, n),
         "thesis scenes": lambda s, n: simulated(setup.observation, s, n),
     }
+    chunks = [(s, min(s + p.chunk, p.n_scenes)) for s in range(0, p.n_scenes, p.chunk)]
+
+    def wrong_p(make, start, stop):
+        scenes, truth = make(start, stop - start)
+        prob, gross, _, _ = _chunk_outcomes(setup, base, scenes, truth)
+        return dict(scenes=stop - start, wrong_p=[float(x) for x in prob[gross]])
+
     rows, q, curves = [], {}, {}
     worst = 0.0
     for name, make in sets.items():
-        wrong_p, n_total = [], 0
-        for start in range(0, p.n_scenes, p.chunk):
-            n = min(p.chunk, p.n_scenes - start)
-            scenes, truth = make(start, n)
-            prob, gross, _, _ = _chunk_outcomes(setup, base, scenes, truth)
-            wrong_p.append(prob[gross])
-            n_total += n
-        wp = np.concatenate(wrong_p)
+        parts = [
+            records.get(
+                f"{name} {s:010d} {e:010d}",
+                lambda make=make, s=s, e=e: wrong_p(make, s, e),
+                _wrong_p_check(e - s),
+            )
+            for s, e in chunks
+        ]
+        wp = np.array([x for part in parts for x in part["wrong_p"]], np.float64)
+        n_total = sum(part["scenes"] for part in parts)
         counts = np.array([np.sum(wp <= a) for a in DECADES])
         curves[name] = (counts, n_total)
         for a, c in zip(DECADES, counts):
@@ -158,19 +261,31 @@ def run_false_match_calibration(p: FalseMatchCalibration, seed: int) -> RunResul
         q[f"wrong answers with P <= {p.threshold:g}, {name}"] = float(np.sum(wp <= p.threshold))
     q["largest optimism factor (decades with enough events)"] = worst
     q["hostile scenes"] = float(sum(n for _, n in curves.values()))
+
+    def counts(obs, cfg, start, stop):
+        scenes, truth = simulated(obs, start, stop - start)
+        _, gross, strict, ok = _chunk_outcomes(setup, cfg, scenes, truth)
+        return [stop - start, *(int(np.sum(x)) for x in (ok & ~gross, strict, gross))]
+
     for label, obs in (("Table 5.9", setup.observation), ("with false stars", noisy)):
         for accept in (None, p.threshold):
             cfg = dataclasses.replace(base, max_false_match=accept)
-            tot = np.zeros(4)
-            for start in range(0, p.n_scenes, p.chunk):
-                n = min(p.chunk, p.n_scenes - start)
-                scenes, truth = simulated(obs, start, n)
-                _, gross, strict, ok = _chunk_outcomes(setup, cfg, scenes, truth)
-                tot += [n, np.sum(ok & ~gross), np.sum(strict), np.sum(gross)]
             tag = f"{label}, {'no acceptance' if accept is None else f'P < {accept:g}'}"
+            tot = np.zeros(4)
+            for s, e in chunks:
+                tot += records.get(
+                    f"{tag} {s:010d} {e:010d}",
+                    lambda obs=obs, cfg=cfg, s=s, e=e: counts(obs, cfg, s, e),
+                    _counts_check(e - s),
+                )
             q[f"success rate, {tag}"] = tot[1] / tot[0]
             q[f"strict misidentification rate, {tag}"] = tot[2] / tot[0]
             q[f"gross misidentifications, {tag}"] = float(tot[3])
+    return RunResult(q, {"reliability": rows}, {"reliability": _figure(curves, p.n_scenes)})
+
+
+def _figure(curves: dict[str, tuple[np.ndarray, int]], n_scenes: int):
+    """Wrong answers with P ≤ α per scene against α, one line per scene set."""
     fig, ax = plt.subplots(figsize=(6, 4.5))
     a = np.array(DECADES)
     ax.plot(a, a, "k--", lw=1, label="promise: rate = α")
@@ -185,11 +300,11 @@ def run_false_match_calibration(p: FalseMatchCalibration, seed: int) -> RunResul
         yscale="log",
         xlabel="predicted false-match probability α",
         ylabel="wrong answers with P ≤ α, per scene",
-        title=f"{p.n_scenes} scenes per set; ▽ = no event (95 % upper limit 3/N)",
+        title=f"{n_scenes} scenes per set; ▽ = no event (95 % upper limit 3/N)",
     )
     ax.legend(fontsize=7)
     fig.tight_layout()
-    return RunResult(q, {"reliability": rows}, {"reliability": fig})
+    return fig
 
 
 __all__ = ["FalseMatchCalibration", "run_false_match_calibration"]
