@@ -12,8 +12,8 @@ it is itself a results source: ``startrack report --results results/full --resul
 docs/reproduction.json`` adds newly finished full runs to the committed report without
 redoing the others (a run of hours never has to be repeated because a results folder, which
 git ignores, was lost). Per experiment the first *full* result among the sources is used, else
-the first quick one; a saved result whose ``[params]`` or seed are not the config's any more is
-stale and never used.
+the first quick one; a saved result whose ``[params]`` (``checkpoint_dir``, where a run writes,
+aside) or seed are not the config's any more is stale and never used.
 """
 
 from __future__ import annotations
@@ -67,11 +67,23 @@ def _normalised(x: Any) -> Any:
     return json.loads(json.dumps(jsonable(x)))
 
 
+#: parameters that say where a run writes, not what it computes (a checkpointed run's numbers
+#: are those of one without checkpoints): a result stays current when only these changed.
+WHERE_NOT_WHAT = ("checkpoint_dir",)
+
+
 def is_current(config: ExperimentConfig, saved: dict[str, Any]) -> bool:
-    """Whether ``saved`` was computed from this config's ``[params]`` (at its mode) and seed."""
+    """Whether ``saved`` was computed from this config's ``[params]`` (at its mode) and seed,
+    ``WHERE_NOT_WHAT`` aside."""
     prov = saved["provenance"]
     params = config.resolved_params(bool(prov["quick"]))
-    return prov.get("seed") == config.seed and prov.get("params") == _normalised(params)
+    if not isinstance(prov.get("params"), dict):
+        return False
+
+    def what(x: dict[str, Any]) -> dict[str, Any]:
+        return {k: v for k, v in x.items() if k not in WHERE_NOT_WHAT}
+
+    return prov.get("seed") == config.seed and what(prov["params"]) == what(_normalised(params))
 
 
 def _checked(saved: Any, where: str) -> dict[str, Any]:

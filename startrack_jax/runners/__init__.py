@@ -6,6 +6,7 @@ from . import (
     catalogue,
     centroid_estimation,
     montecarlo,
+    ordering,
     photometry,
     sensor,
     sensor_processing,
@@ -35,6 +36,7 @@ RUNNERS = {
     "feature_reductions": (starid.FeatureReductions, starid.run_feature_reductions),
     "identification_accuracy": (starid.IdentificationAccuracy, starid.run_identification_accuracy),
     "pyramid_monte_carlo": (montecarlo.PyramidMonteCarlo, montecarlo.run_pyramid_monte_carlo),
+    "ordering_run_time": (ordering.OrderingRunTime, ordering.run_ordering_run_time),
     "column_bias_figure": (
         sensor_processing.ColumnBiasFigure,
         sensor_processing.run_column_bias_figure,

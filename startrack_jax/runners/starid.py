@@ -258,7 +258,7 @@ class IdentificationAccuracy:
     """Per-star accuracy beyond the thesis' attitude proxy: scenes with a fixed centroid noise
     (σ per axis, no magnitude noise unless set), the N brightest detections, every detected
     star to ``magnitude_limit`` (observation catalogue V ≤ 7, identification V ≤ 5, §5.4.2
-    geometry), identified with the v03 switches.
+    geometry), identified with the v03 switches or the basic Pyramid's.
 
     A wrong star is a *close-double swap* when the catalogue star it got lies within
     ``double_radius_arcsec`` of its true star (two stars the measurement cannot tell apart);
@@ -275,6 +275,9 @@ class IdentificationAccuracy:
         chunk: scenes per simulate/identify call.
         max_false_match, mirror_test, position_check: the trust layer (``PyramidConfig``'s;
             max_false_match 0 = off).
+        switches: "v03" (``PyramidConfig.v03``: EPS, 15 kernels, magnitude and colour
+            filters) or "basic" (the original Pyramid of §5.2 with the mirror test of every
+            triad: PS kernels, no kernel limit, no filters; §5.3.6's "basic version").
     """
 
     n_scenes: int = 100_000
@@ -287,15 +290,23 @@ class IdentificationAccuracy:
     max_false_match: float = 0.0
     mirror_test: bool = False
     position_check: bool = False
+    switches: str = "v03"
 
     def __post_init__(self) -> None:
+        if self.switches not in ("v03", "basic"):
+            raise ValueError(f"switches must be 'v03' or 'basic', not {self.switches!r}")
         if not 0 <= self.max_false_match <= 1:
             raise ValueError(f"max_false_match must be in [0, 1], not {self.max_false_match}")
 
 
 def run_identification_accuracy(p: IdentificationAccuracy, seed: int) -> RunResult:
+    base = (
+        PyramidConfig.v03()
+        if p.switches == "v03"
+        else PyramidConfig(kernel_kind="PS", max_kernels=None, mirror_check_all_triads=True)
+    )
     cfg = dataclasses.replace(
-        PyramidConfig.v03(),
+        base,
         tolerance_arcsec=p.tolerance_arcsec,
         max_false_match=p.max_false_match or None,
         mirror_test=p.mirror_test,
@@ -359,6 +370,7 @@ def run_identification_accuracy(p: IdentificationAccuracy, seed: int) -> RunResu
     s, ident = tot["scenes"], max(tot["identified"], 1)
     q = {
         "scenes": float(s),
+        "identified scenes": float(tot["identified"]),
         "identification rate": tot["identified"] / s,
         "strict misidentification rate (scenes with any wrong star, per identified scene)": tot[
             "scenes_wrong"

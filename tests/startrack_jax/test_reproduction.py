@@ -172,6 +172,10 @@ def test_report_combines_full_runs_with_a_saved_report(tmp_path, fake, capsys):
     argv = ["report", "--results", str(write.parent / "reproduction.json"), "--write", str(again)]
     assert main([*argv, "--experiments", str(exp)]) == 0
     assert again.read_text() == md
+    # where a run writes is not what it computes: a new checkpoint_dir keeps the result current
+    cfg_a.write_text(cfg_a.read_text().replace("n = 1\n", 'n = 1\ncheckpoint_dir = "mc/a"\n', 1))
+    assert main(["report", *sources, "--experiments", str(exp), "--write", str(write)]) == 0
+    assert "stale" not in capsys.readouterr().err and "a.toml` |" in write.read_text()
     # a changed full [params]: the full result is stale; the quick one still fits its [quick]
     cfg_a.write_text(cfg_a.read_text().replace("n = 1", "n = 3"))
     assert main(["report", *sources, "--experiments", str(exp), "--write", str(write)]) == 0
