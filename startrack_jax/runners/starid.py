@@ -385,6 +385,7 @@ def run_identification_accuracy(p: IdentificationAccuracy, seed: int) -> RunResu
         ]
         / ident,
         "gross misidentifications (attitude error > 1 deg)": float(tot["gross"]),
+        "rate of attitude error > 1 deg (per identified scene)": tot["gross"] / ident,
         "per-star wrong rate (per identified star)": tot["stars_wrong"]
         / max(tot["stars_identified"], 1),
         "close-double swaps (stars)": float(tot["swaps"]),
