@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import jax
+import matplotlib.pyplot as plt
 import numpy as np
 
 from startrack_jax import observe as ob
@@ -106,8 +107,11 @@ def run_ordering_run_time(p: OrderingRunTime, seed: int) -> RunResult:
     q: dict[str, float] = {}
     rows = []
     pairs, sines = {}, {}
+    fig, ax = plt.subplots(figsize=(7, 4))
+    bins = np.linspace(0.0, float(database.max_sep_deg), 60)
     for order in ORDERS:
         theta = np.concatenate(sides[order])
+        ax.hist(np.degrees(theta.ravel()), bins, histtype="step", label=f"{order} order")
         pairs[order] = float(np.mean(_catalogue_pairs(cosines, theta, delta)))
         sines[order] = float(np.mean(np.sin(theta)))
         values = {
@@ -141,7 +145,16 @@ def run_ordering_run_time(p: OrderingRunTime, seed: int) -> RunResult:
     q["the same ratio predicted by a uniform sky, E[sin theta] magnitude / position"] = (
         sines["magnitude"] / sines["position"]
     )
-    return RunResult(q, {"orders": rows}, {})
+    ax.set(
+        xlabel="first-kernel pair separation [deg]",
+        ylabel="pairs",
+        title=f"{p.n_scenes} scenes per order; catalogue pairs per side "
+        f"×{pairs['magnitude'] / pairs['position']:.3f} (uniform sky "
+        f"×{sines['magnitude'] / sines['position']:.3f})",
+    )
+    ax.legend()
+    fig.tight_layout()
+    return RunResult(q, {"orders": rows}, {"first_kernel_separations": fig})
 
 
 __all__ = ["OrderingRunTime", "run_ordering_run_time"]
