@@ -6,8 +6,8 @@ from . import (
     catalogue,
     centroid_estimation,
     montecarlo,
-    ordering,
     photometry,
+    run_time,
     sensor,
     sensor_processing,
     starid,
@@ -36,7 +36,7 @@ RUNNERS = {
     "feature_reductions": (starid.FeatureReductions, starid.run_feature_reductions),
     "identification_accuracy": (starid.IdentificationAccuracy, starid.run_identification_accuracy),
     "pyramid_monte_carlo": (montecarlo.PyramidMonteCarlo, montecarlo.run_pyramid_monte_carlo),
-    "ordering_run_time": (ordering.OrderingRunTime, ordering.run_ordering_run_time),
+    "run_time_comparison": (run_time.RunTimeComparison, run_time.run_run_time_comparison),
     "column_bias_figure": (
         sensor_processing.ColumnBiasFigure,
         sensor_processing.run_column_bias_figure,
