@@ -96,7 +96,9 @@ def number(text: str, label: str) -> float:
         value = float(field)
     except ValueError:
         value = math.nan
-    if not math.isfinite(value) or "_" in field or not field.isascii():
+    # float() itself strips whitespace beyond PADDING (form feed, vertical tab, \x1c–\x1f):
+    # isprintable refuses those control characters
+    if not math.isfinite(value) or "_" in field or not (field.isascii() and field.isprintable()):
         raise RecordError(f"bad {label} field {text!r}")
     return value
 

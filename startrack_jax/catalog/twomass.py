@@ -22,6 +22,7 @@ Policies:
 from __future__ import annotations
 
 import io
+import re
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -86,6 +87,11 @@ _COLUMNS = (_RA, _DEC, 6, 8, 10, 12, 14, 16, _PH_QUAL, _CC_FLG)
 _BLOCK_DTYPE = np.dtype([(f"f{i}", "f8") for i in range(8)] + [("q", "U8"), ("cc", "U8")])
 
 
+# control characters that float() strips or rejects but fixed_width.number refuses (tab and CR
+# are padding, LF separates records)
+_CONTROL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
+
+
 def _fields_per_record_are(text: str, count: int) -> bool:
     """Whether every ``\\n``-separated record of ``text`` has ``count`` '|'-separated fields."""
     codes = np.frombuffer(text.encode("ascii"), dtype=np.uint8)
@@ -98,13 +104,13 @@ def _parse_block(records: list[str]) -> np.ndarray | None:
     """``_parse`` of every record at once by numpy's C ``loadtxt``, rows ``(10, n)``; None
     (then ``_parse`` runs record by record and names the line) unless every record is plain:
     60 fields, no text that Python's ``float`` reads but ``number`` refuses (``nan``, ``inf``,
-    ``_``), no blank, padded or overflowing number, no null position, ph_qual of exactly 3
-    letters and cc_flg of 3 letters or digits."""
+    ``_``, control characters other than padding), no blank, padded or overflowing number, no
+    null position, ph_qual of exactly 3 letters and cc_flg of 3 letters or digits."""
     text = "\n".join(records)
     if not _fields_per_record_are(text, _FIELDS):
         return None
     lowered = text.lower()
-    if "nan" in lowered or "inf" in lowered or "_" in text:
+    if "nan" in lowered or "inf" in lowered or "_" in text or _CONTROL.search(text):
         return None
     try:
         table = np.loadtxt(

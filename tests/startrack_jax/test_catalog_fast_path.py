@@ -61,6 +61,7 @@ def test_iter_2mass_equals_the_record_by_record_reader(tmp_path):
 _TRICKY_TEXT = (
     *("12.5", " 12.5", "12.5 ", "+1.5", ".5", "5.", "1e5", "-0", "1E-3", "0x10", "12.4.7"),
     *("nan", "NaN", "inf", "-Infinity", "1e999", "1_0", "", " "),
+    *("0\x0c", "\x0b1.5", "2\x1f", "1\x00"),  # control characters float() would strip
     *("\\N", " \\N", "\\N\\N", "1\\N"),
     *("AAA", "AAU", "UUU", " AA", "AA ", " AU", "U A", "AAAA", "A", "000", "0 0", "c0s", "00"),
 )

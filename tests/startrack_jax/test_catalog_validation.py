@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from startrack_jax.catalog import (
@@ -84,6 +84,9 @@ def test_number_blank_is_nan(text):
 
 @settings(max_examples=300, deadline=None)
 @given(st.text(max_size=12))
+@example("0\x0c")  # float() strips a form feed: found by this test, refused since
+@example("\x0b1.5")
+@example("2\x1f")
 def test_number_property(text):
     """number() returns a finite float equal to float(text) for a plain decimal, NaN for a
     blank, and raises RecordError for everything else."""
