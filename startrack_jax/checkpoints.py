@@ -81,7 +81,7 @@ def chunk_payload(
 
 
 def write_chunk(path: Path, payload: dict[str, Any]) -> None:
-    """Write a chunk atomically (``files.atomic_write``)."""
+    """Write a chunk's or a record's payload atomically (``files.atomic_write``)."""
     atomic_write(path, json.dumps(payload))
 
 

@@ -77,8 +77,6 @@ def is_current(config: ExperimentConfig, saved: dict[str, Any]) -> bool:
     ``WHERE_NOT_WHAT`` aside."""
     prov = saved["provenance"]
     params = config.resolved_params(bool(prov["quick"]))
-    if not isinstance(prov.get("params"), dict):
-        return False
 
     def what(x: dict[str, Any]) -> dict[str, Any]:
         return {k: v for k, v in x.items() if k not in WHERE_NOT_WHAT}

@@ -23,7 +23,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import hashlib
-import json
 import math
 import re
 from collections.abc import Callable
@@ -45,8 +44,8 @@ from startrack_jax.checkpoints import (
     open_folder,
     record_payload,
     source_fingerprint,
+    write_chunk,
 )
-from startrack_jax.files import atomic_write
 from startrack_jax.presets import thesis_setup
 from startrack_jax.results import RunResult
 from startrack_jax.starid import PyramidConfig, Status, identify
@@ -157,7 +156,7 @@ class _Records:
         if path.exists():
             return load_record(path, self.fingerprint, name, check)
         data = compute()
-        atomic_write(path, json.dumps(record_payload(self.fingerprint, name, data)))
+        write_chunk(path, record_payload(self.fingerprint, name, data))
         return data
 
 
