@@ -1,4 +1,4 @@
-"""One process per CPU core: pin this process to a single core (application layer).
+"""One process per CPU core, and XLA's CPU compile flags (application layer).
 
 Why. XLA's CPU runtime runs a jitted program's small ops — the identifier's ``lax.map`` over
 scenes, its kernel and triangle loops — as tasks handed between its own threads. Spread over
@@ -21,11 +21,27 @@ scene: no gain), so once jax's backend is up ``pin_to_one_core`` changes nothing
 None. Pinning is Linux's ``sched_setaffinity`` applied to every thread of the process (and, by
 inheritance, to every thread started later). Where the platform has no affinity call (macOS,
 Windows) nothing is changed and None is returned.
+
+Compile flags. On this CPU most of a short run is XLA compiling: the simulator's program takes
+≈ 7 s and the identifier's ≈ 3.5 s, one LLVM module per fusion (≈ 120 of each). Two XLA
+options halve that (``CPU_COMPILER_FLAGS``): XLA's loop emitters instead of its newer fusion
+emitters, and LLVM at -O1 instead of -O2. They cost run time (10–17 %, measured in
+``set_cpu_compiler_flags``), so the command line and the library keep XLA's defaults: a full
+run is bound by run time. The test suite, bound by compiling, sets them; so may a caller whose
+runs are short (``set_cpu_compiler_flags()``, before jax's first computation, like pinning).
 """
 
 from __future__ import annotations
 
 import os
+import pkgutil
+
+# XLA_FLAGS entries ``set_cpu_compiler_flags`` adds (module docstring); the second is a generic
+# backend option, so it is left out where an accelerator plugin is installed
+CPU_COMPILER_FLAGS = ("--xla_cpu_use_fusion_emitters=false", "--xla_backend_optimization_level=1")
+# XLA aborts the process on a flag it does not know, and flags come and go between releases:
+# they are set only under the jaxlib releases they were measured and tested with
+FLAGS_TESTED_WITH_JAXLIB = ("0.10",)
 
 
 def pin_to_one_core(core: int | None = None) -> int | None:
@@ -60,4 +76,46 @@ def pin_to_one_core(core: int | None = None) -> int | None:
     return chosen
 
 
-__all__ = ["pin_to_one_core"]
+def set_cpu_compiler_flags() -> bool:
+    """Add ``CPU_COMPILER_FLAGS`` to the ``XLA_FLAGS`` environment variable (module docstring).
+
+    Measured with ``python benchmarks/bench_compile.py`` (2-core CPU, jax 0.10.2, load ≈ 1, a
+    fresh process on one core each, the Table 5.9 setup with false stars, 20 000 scenes):
+    compiling the simulator 7.2 → 3.3 s, the identifier 3.5 → 1.7 s, every program of the run
+    12.8 → 6.2 s; run time 25.8 → 28.6 µs per simulated scene (+11 %) and 170 → 198 µs per
+    identification (+17 %; +6 to +16 % in repeated runs, the loop emitters' share); the same
+    outcomes scene by scene. The test suite (2 workers, quiet): 935 → 694 s.
+
+    A flag the variable already names (a user's own choice) is left as it is. XLA reads the
+    variable when jax's backend starts, so after that nothing is changed; nothing is changed
+    either under a jaxlib outside ``FLAGS_TESTED_WITH_JAXLIB`` (XLA aborts on a flag it does
+    not know). Subprocesses started later (Dask local workers, notebook kernels) inherit it.
+
+    Returns:
+        Whether the variable was changed.
+    """
+    import jaxlib
+    from jax._src import xla_bridge  # no public query of "has the backend started?"
+
+    release = ".".join(jaxlib.__version__.split(".")[:2])
+    if xla_bridge.backends_are_initialized() or release not in FLAGS_TESTED_WITH_JAXLIB:
+        return False
+    wanted = CPU_COMPILER_FLAGS[:1] if _accelerator_plugins() else CPU_COMPILER_FLAGS
+    present = os.environ.get("XLA_FLAGS", "")
+    named = {f.split("=")[0] for f in present.split()}
+    added = [f for f in wanted if f.split("=")[0] not in named]
+    if added:
+        os.environ["XLA_FLAGS"] = " ".join([present, *added]).strip()
+    return bool(added)
+
+
+def _accelerator_plugins() -> list[str]:
+    """Installed jax accelerator plugins (the ``jax_plugins`` namespace: CUDA, ROCm, …)."""
+    try:
+        import jax_plugins
+    except ImportError:
+        return []
+    return [m.name for m in pkgutil.iter_modules(jax_plugins.__path__)]
+
+
+__all__ = ["CPU_COMPILER_FLAGS", "pin_to_one_core", "set_cpu_compiler_flags"]

@@ -5,7 +5,9 @@
 # per worker at a time, but `spread` cases one by one: pytest_collection_modifyitems below).
 # Each worker pins itself to its own core before jax starts: one process
 # per core is the layout XLA's CPU runtime runs fastest (startrack_jax/cores.py), and the
-# notebooks' kernels and the CLI's subprocesses inherit the worker's core.
+# notebooks' kernels and the CLI's subprocesses inherit the worker's core. The suite compiles
+# with XLA flags that halve compile time (``cores.set_cpu_compiler_flags``; the library keeps
+# XLA's defaults), inherited the same way; test_cores.py checks they leave outcomes unchanged.
 import os
 
 import pytest
@@ -16,8 +18,9 @@ install()  # jaxtyping + beartype checks on every annotated call (tests/typechec
 
 import jax  # noqa: E402
 
-from startrack_jax.cores import pin_to_one_core  # noqa: E402
+from startrack_jax.cores import pin_to_one_core, set_cpu_compiler_flags  # noqa: E402
 
+set_cpu_compiler_flags()  # compile 2× faster, run slower (cores module docstring)
 if os.environ.get("PYTEST_XDIST_WORKER", "").startswith("gw"):
     pin_to_one_core(int(os.environ["PYTEST_XDIST_WORKER"][2:]))
 
