@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import time
 from pathlib import Path
 
 import jax
@@ -26,6 +27,17 @@ def machine() -> dict:
         "jax": jax.__version__,
         "device": f"{jax.devices()[0].platform} {jax.devices()[0].device_kind}",
     }
+
+
+def best_of(f, repeat: int) -> float:
+    """Shortest of ``repeat`` wall-clock times [s] of ``f()``, waited on with
+    ``jax.block_until_ready``."""
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        jax.block_until_ready(f())
+        times.append(time.perf_counter() - t)
+    return min(times)
 
 
 def write(name: str, numbers: dict, out: str | os.PathLike | None = None) -> Path:

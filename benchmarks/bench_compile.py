@@ -16,7 +16,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 
 import _report
 
@@ -52,17 +51,10 @@ def _child(n_scenes: int, repeat: int) -> dict:
     def sim():
         return ob.simulate(setup.index, setup.observation, jax.random.PRNGKey(0), n_scenes)[0]
 
-    def best(f):
-        times = []
-        for _ in range(repeat):
-            t = time.perf_counter()
-            jax.block_until_ready(f())
-            times.append(time.perf_counter() - t)
-        return min(times)
-
     scenes = jax.block_until_ready(sim())
     out = identify(db, scenes, cfg)
-    t_sim, t_id = best(sim), best(lambda: identify(db, scenes, cfg).status)
+    t_sim = _report.best_of(sim, repeat)
+    t_id = _report.best_of(lambda: identify(db, scenes, cfg).status, repeat)
     status, ids = np.asarray(out.status), np.asarray(out.ids)
     digest = hashlib.sha256(status.tobytes() + ids.tobytes()).hexdigest()[:16]
     return {

@@ -33,15 +33,6 @@ from startrack_jax.starid import PyramidConfig, identify, identify_reference, pr
 from startrack_jax.starid.pyramid import as_numpy
 
 
-def _best(f, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        jax.block_until_ready(f())
-        times.append(time.perf_counter() - t)
-    return min(times)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=20000)
@@ -72,7 +63,7 @@ def main() -> None:
         t0 = time.perf_counter()
         jax.block_until_ready(identify(prepared, scenes, cfg).status)
         compile_1 = time.perf_counter() - t0
-        t1 = _best(lambda: identify(prepared, scenes, cfg).status, args.repeat)
+        t1 = _report.best_of(lambda: identify(prepared, scenes, cfg).status, args.repeat)
         out = as_numpy(identify(prepared, scenes, cfg))
         sub = jax.tree.map(lambda x: x[: args.reference], scenes)
         t0 = time.perf_counter()

@@ -31,15 +31,6 @@ from startrack_jax.starid import PyramidConfig, Status, identify, prepare_databa
 from startrack_jax.starid.tracking import TrackingConfig, prepare_tracking, track
 
 
-def _best(f, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        jax.block_until_ready(f())
-        times.append(time.perf_counter() - t)
-    return min(times)
-
-
 def _median_call(f, calls: int) -> float:
     jax.block_until_ready(f())
     times = []
@@ -73,8 +64,8 @@ def main() -> None:
     turn = Rotation.from_rotvec(axes * math.radians(0.1)).as_matrix()
     prior = np.einsum("bij,bjk->bik", np.asarray(truth.attitudes), turn)
     out = {"scenes": args.scenes}
-    t_track = _best(lambda: track(tdb, scenes, prior, 0.2, cfg).status, args.repeat)
-    t_lis = _best(lambda: identify(db, scenes, pyramid).status, args.repeat)
+    t_track = _report.best_of(lambda: track(tdb, scenes, prior, 0.2, cfg).status, args.repeat)
+    t_lis = _report.best_of(lambda: identify(db, scenes, pyramid).status, args.repeat)
     res_t = track(tdb, scenes, prior, 0.2, cfg)
     res_l = identify(db, scenes, pyramid)
     out["batched_us_per_frame"] = {

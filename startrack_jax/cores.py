@@ -25,7 +25,7 @@ Windows) nothing is changed and None is returned.
 Compile flags. On this CPU most of a short run is XLA compiling: the simulator's program takes
 ≈ 7 s and the identifier's ≈ 3.5 s, one LLVM module per fusion (≈ 120 of each). Two XLA
 options halve that (``CPU_COMPILER_FLAGS``): XLA's loop emitters instead of its newer fusion
-emitters, and LLVM at -O1 instead of -O2. They cost run time (10–17 %, measured in
+emitters, and LLVM at -O1 instead of -O2. They cost run time (4–29 %, measured in
 ``set_cpu_compiler_flags``), so the command line and the library keep XLA's defaults: a full
 run is bound by run time. The test suite, bound by compiling, sets them; so may a caller whose
 runs are short (``set_cpu_compiler_flags()``, before jax's first computation, like pinning).
@@ -82,9 +82,10 @@ def set_cpu_compiler_flags() -> bool:
     Measured with ``python benchmarks/bench_compile.py`` (2-core CPU, jax 0.10.2, load ≈ 1, a
     fresh process on one core each, the Table 5.9 setup with false stars, 20 000 scenes):
     compiling the simulator 7.2 → 3.3 s, the identifier 3.5 → 1.7 s, every program of the run
-    12.8 → 6.2 s; run time 25.8 → 28.6 µs per simulated scene (+11 %) and 170 → 198 µs per
-    identification (+17 %; +6 to +16 % in repeated runs, the loop emitters' share); the same
-    outcomes scene by scene. The test suite (2 workers, quiet): 935 → 694 s.
+    12.8 → 6.2 s (ratio 0.46–0.50 in six runs); run time 25.8 → 28.6 µs per simulated scene
+    and 170 → 198 µs per identification — over the six runs +4 to +16 % and +5 to +29 %
+    (medians +11 % and +16 %: single-core timings here vary by ±10 %). The same outcomes
+    scene by scene in every run. The test suite (2 workers, quiet): 935 → 694 s.
 
     A flag the variable already names (a user's own choice) is left as it is. XLA reads the
     variable when jax's backend starts, so after that nothing is changed; nothing is changed
