@@ -82,7 +82,7 @@ def set_cpu_compiler_flags() -> bool:
     Measured with ``python benchmarks/bench_compile.py`` (2-core CPU, jax 0.10.2, load ≈ 1, a
     fresh process on one core each, the Table 5.9 setup with false stars, 20 000 scenes):
     compiling the simulator 7.2 → 3.3 s, the identifier 3.5 → 1.7 s, every program of the run
-    12.8 → 6.2 s (ratio 0.46–0.50 in six runs); run time 25.8 → 28.6 µs per simulated scene
+    12.8 → 6.2 s (ratio 0.46–0.54 in six runs); run time 25.8 → 28.6 µs per simulated scene
     and 170 → 198 µs per identification — over the six runs +4 to +16 % and +5 to +29 %
     (medians +11 % and +16 %: single-core timings here vary by ±10 %). The same outcomes
     scene by scene in every run. The test suite (2 workers, quiet): 935 → 694 s.
