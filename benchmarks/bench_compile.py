@@ -71,9 +71,7 @@ def _child(n_scenes: int, repeat: int) -> dict:
 
 
 def _measure(flags: str, n_scenes: int, repeat: int) -> dict:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
-    env["XLA_FLAGS"] = flags
-    env["JAX_ENABLE_COMPILATION_CACHE"] = "false"
+    env = {**os.environ, "XLA_FLAGS": flags, "JAX_ENABLE_COMPILATION_CACHE": "false"}
     cmd = [sys.executable, __file__, "--child", "--scenes", str(n_scenes), "--repeat", str(repeat)]
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
     return json.loads(done.stdout.strip().splitlines()[-1])
