@@ -9,6 +9,7 @@ any of them is first imported: ``tests/conftest.py`` calls ``install`` first thi
 test (and every xdist worker) uses the checked packages.
 """
 
+import importlib
 import os
 import sys
 from pathlib import Path
@@ -24,6 +25,14 @@ PACKAGES = ("photometry", "bound", "startrack_jax")
 # load), and checked a solver database build took 30 s against 2.0 s unchecked (2.6 s with
 # only these two modules exempt)
 UNCHECKED = {"startrack_jax.starid.reference", "startrack_jax.catalog.fixed_width"}
+# functions left unchecked (their own tests check their values), with the reason:
+# the numpy oracle calls them once per observed pair it looks up (≈ 500 000 calls each in
+# tests/startrack_jax/test_starid_pyramid.py); with jaxtyping's per-call signature binding that
+# file and test_starid_acceptance.py took 183 s, against 149 s with no checks at all (one core)
+SCALAR_HOT_PATH = {
+    "startrack_jax.starid.kvector": ("kvector_query", "KVector.size"),
+    "startrack_jax.starid.pairs": ("PairDatabase.pair_indices",),
+}
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -56,6 +65,14 @@ def install() -> None:
         return
     jaxtyping.install_import_hook(checked_modules(), "tests.typecheck.checker")
     install.done = True
+    for module, names in SCALAR_HOT_PATH.items():
+        namespace = importlib.import_module(module)
+        for name in names:
+            owner, _, attribute = name.rpartition(".")
+            scope = vars(getattr(namespace, owner)) if owner else vars(namespace)
+            function = scope[attribute]
+            function = function.fget if isinstance(function, property) else function
+            function.__no_type_check__ = True  # the hook's wrapper then calls it unchecked
 
 
 def unchecked(function):

@@ -113,6 +113,52 @@ def cut_numbers(record: str, layout: Sequence[tuple[str, int, int]]) -> tuple[fl
     return tuple(number(cut(record, first, last), label) for label, first, last in layout)
 
 
+_PLAIN_BYTE = np.zeros(256, bool)  # what a plain fixed-width decimal is made of
+_PLAIN_BYTE[list(b" +-.0123456789")] = True
+
+
+def plain_numbers(
+    records: list[str], layout: Sequence[tuple[str, int, int]], length: int
+) -> np.ndarray | None:
+    """``cut_numbers`` of every record at once (numpy), rows ``(len(layout), n)``, or None — then
+    the reader parses record by record and names the line — unless every record has at least
+    ``length`` bytes and every field is blank (NaN) or plain: blanks around one run made of an
+    optional leading sign, 1–15 digits and at most one point.
+
+    A plain decimal is its digits as an integer m < 10¹⁵ < 2⁵³ divided by 10^d (d digits after
+    the point): both exact doubles, so the one rounding of the division is the correctly
+    rounded value ``float`` gives (Clinger's fast path; the tests compare the two on the
+    published catalogues and on tricky fields)."""
+    if not records or min(map(len, records)) < length:
+        return None
+    text = "".join(record[:length] for record in records)  # ASCII: ``_lines`` decoded it
+    raw = np.frombuffer(text.encode("ascii"), np.uint8).reshape(len(records), length)
+    columns = np.ascontiguousarray(raw.T)  # byte position first: reductions run along rows
+    rows = np.empty((len(layout), len(records)))
+    every = np.arange(len(records))
+    for row, (_, first, last) in zip(rows, layout, strict=True):
+        field = columns[first - 1 : last]  # (width, n)
+        if not _PLAIN_BYTE[field].all():
+            return None
+        filled = field != ord(" ")
+        runs = filled[0] + np.sum(filled[1:] & ~filled[:-1], axis=0)
+        sign = (field == ord("+")) | (field == ord("-"))
+        leading_sign = sign[np.argmax(filled, axis=0), every]
+        point = field == ord(".")
+        digit = (field >= ord("0")) & (field <= ord("9"))
+        n_digits = np.sum(digit, axis=0)
+        blank = runs == 0
+        plain = (runs == 1) & (np.sum(point, axis=0) <= 1) & (n_digits > 0) & (n_digits <= 15)
+        if not np.all(blank | (plain & (np.sum(sign, axis=0) == leading_sign))):
+            return None
+        after = np.cumsum(digit[::-1], axis=0)[::-1] - digit  # digits right of each byte
+        mantissa = np.sum(np.where(digit, field - ord("0"), 0) * 10**after, axis=0)
+        decimals = np.sum(np.where(point, after, 0), axis=0)
+        value = mantissa / 10.0**decimals
+        row[:] = np.where(blank, np.nan, np.where(np.any(field == ord("-"), axis=0), -value, value))
+    return rows
+
+
 def check_separators(record: str, length: int, separators: Sequence[int], sep: str = "|") -> None:
     """Require a fixed-width record of exactly ``length`` bytes with ``sep`` at ``separators``
     (1-based byte positions)."""
