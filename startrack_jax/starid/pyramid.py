@@ -58,6 +58,7 @@ from .pyramid_steps import (
     kernel_stars,
     next_kernel,
     triangles,
+    with_triad,
 )
 
 RUNNING = -1  # loop state: no outcome yet
@@ -69,7 +70,7 @@ def _identify_scene(
     """One scene → (ids (n_max,), status, kernels tried, attitude (3, 3), kernel (4,)).
     ``config``: the switches (static); ``tol``: their values (traced)."""
     n_max = mask.shape[0]
-    sc, order = compact_scene(db, config, tol, v, m, c, mask)
+    sc, order, slot = compact_scene(db, config, tol, v, m, c, mask)
     n = sc.n
     total = jnp.maximum(n * (n - 1) * (n - 2) // 6, 0)
     limit = total if config.max_kernels is None else jnp.minimum(total, config.max_kernels)
@@ -99,7 +100,7 @@ def _identify_scene(
             return none_ids, jnp.int32(-1), jnp.zeros((), bool)
 
         conf_ids, r_conf, c_over = lax.cond(unique & (n > 3), confirmed, skip, None)
-        three = none_ids.at[jnp.stack([i, j, k])].set(tri)
+        three = with_triad(none_ids, (i, j, k), tri)
         done3 = unique & (n == 3)
         done4 = unique & (n > 3) & (r_conf >= 0) & ~c_over
         # step 8 (reference): acceptance by the false-match probability
@@ -151,10 +152,14 @@ def _identify_scene(
     status = jnp.where(n < 3, Status.TOO_FEW_STARS, status).astype(jnp.int32)
     identified = status == Status.IDENTIFIED
     local = jnp.where(identified, local, -1)
-    got = local >= 0
-    att = wahba_svd(sc.v, db.vectors[jnp.maximum(local, 0)], got.astype(sc.v.dtype))
-    att = jnp.where(identified, att, jnp.nan)
-    ids = jnp.full(n_max, -1, jnp.int32).at[order].set(local)
+    got = (local >= 0).astype(sc.v.dtype)
+
+    def attitude(_):
+        return wahba_svd(sc.v, db.vectors[jnp.maximum(local, 0)], got)
+
+    # a branch: an unidentified scene skips the SVD (under vmap both sides run, as a select)
+    att = lax.cond(identified, attitude, lambda _: jnp.full((3, 3), jnp.nan, sc.v.dtype), None)
+    ids = local[slot]  # entry i is compacted star slot[i]
     kernel = jnp.where(identified & (pyr >= 0), order[jnp.maximum(pyr, 0)], -1)
     return ids, status, t, att, kernel, jnp.where(identified, prob, 1.0)
 
@@ -325,9 +330,15 @@ def _mirror_pass(out: Identification, common: tuple, v, m, c, mask, vectorise: b
     """The mirror test (reference module docstring): the failed scenes again with x negated;
     the others go in empty (their mask cleared) and keep the batch's shape, so the same
     compiled program serves; an empty scene still costs its loop step (≈ 28 µs on CPU)."""
-    failed, v_mirrored, mask_failed = _mirror_inputs(out.status, v, mask)
-    if not bool(jnp.any(failed)):
+    status = np.asarray(out.status)  # waits for the batch: whether to retry depends on it
+    failed = (
+        (status != Status.IDENTIFIED)
+        & (status != Status.TOO_FEW_STARS)
+        & (status != Status.OVERFLOW)
+    )
+    if not failed.any():
         return out  # nothing to retry: the merge below would return ``out`` unchanged
+    v_mirrored, mask_failed = _mirror_inputs(failed, v, mask)
     flipped = _in_blocks(common, v_mirrored, m, c, mask_failed, vectorise)
     return _with_mirror_outcomes(out, flipped, failed)
 
@@ -352,14 +363,9 @@ def typed_array(x, dtype):
 
 
 @jax.jit
-def _mirror_inputs(status, v, mask):
-    """(failed ``(B,)``, x-negated vectors, mask of the failed scenes only)."""
-    failed = (
-        (status != Status.IDENTIFIED)
-        & (status != Status.TOO_FEW_STARS)
-        & (status != Status.OVERFLOW)
-    )
-    return failed, v * jnp.array([-1.0, 1.0, 1.0]), mask & failed[:, None]
+def _mirror_inputs(failed, v, mask):
+    """(x-negated vectors, mask of the ``failed`` scenes only)."""
+    return v * jnp.array([-1.0, 1.0, 1.0]), mask & failed[:, None]
 
 
 @jax.jit

@@ -118,7 +118,9 @@ class SceneStars:
 
 def compact_scene(
     db: DeviceDatabase, config: PyramidConfig, tol: Tolerances, v, m, c, mask
-) -> tuple[SceneStars, Array]:
+) -> tuple[SceneStars, Array, Array]:
+    """The compacted scene, the entry at each compacted position (``order``) and the compacted
+    position of each entry (``slot``, its inverse), both ``(n_max,)`` int32."""
     # non-finite entries count as masked (reference ``valid_entries``); every masked value is
     # replaced before any arithmetic, so that padding can never poison a sum (0 · NaN = NaN)
     mask = mask & jnp.all(jnp.isfinite(v), axis=-1)
@@ -128,19 +130,30 @@ def compact_scene(
     m = jnp.where(mask, m, 0.0)
     c = jnp.where(mask[:, None], c, 0.0)
     n = jnp.sum(mask, dtype=jnp.int32)
-    order = compaction_order(mask)
+    order, slot = compaction(mask)
     min_sep = db.min_sep if config.min_sep_deg is None else tol.min_sep
     sc = SceneStars(v[order], m[order], c[order], n, min_sep, tol.pair)
-    return sc, order
+    return sc, order, slot
 
 
-def compaction_order(mask: Array) -> Array:
-    """Entry order that puts the valid entries first, in their own order, the rest after them
-    (a compaction without a sort), ``(n_max,)`` int32."""
+def compaction(mask: Array) -> tuple[Array, Array]:
+    """The compaction that puts the valid entries first, in their own order, the rest after
+    them, without a sort: (``order``: the entry at each position, ``slot``: the position of
+    each entry), both ``(n_max,)`` int32."""
     n_max = mask.shape[0]
     n = jnp.sum(mask, dtype=jnp.int32)
-    slot = jnp.where(mask, jnp.cumsum(mask) - 1, n + jnp.cumsum(~mask) - 1)
-    return jnp.zeros(n_max, jnp.int32).at[slot].set(jnp.arange(n_max, dtype=jnp.int32))
+    slot = jnp.where(mask, jnp.cumsum(mask) - 1, n + jnp.cumsum(~mask) - 1).astype(jnp.int32)
+    return jnp.zeros(n_max, jnp.int32).at[slot].set(jnp.arange(n_max, dtype=jnp.int32)), slot
+
+
+def with_triad(ids: Array, triad, stars: Array) -> Array:
+    """``ids`` with its entries at the distinct positions ``triad`` = (i, j, k) set to
+    ``stars`` ``(3,)``: selects, which XLA fuses, where a scatter would be an op of its own."""
+    at = jnp.arange(ids.shape[0])
+    i, j, k = triad
+    return jnp.where(
+        at == i, stars[0], jnp.where(at == j, stars[1], jnp.where(at == k, stars[2], ids))
+    )
 
 
 def magnitude_tolerance(config: PyramidConfig, tol: Tolerances):
@@ -301,7 +314,7 @@ def confirm(
     pick = jnp.take_along_axis(cand, jnp.argmax(ok, axis=1)[:, None], 1)[:, 0]
     found = jnp.where(unique, pick, -1).astype(jnp.int32)
     r_conf = jnp.where(jnp.any(unique), jnp.argmax(unique), -1).astype(jnp.int32)
-    local = found.at[jnp.stack([i, j, k])].set(tri)
+    local = with_triad(found, (i, j, k), tri)
     pyramid = (rows == i) | (rows == j) | (rows == k) | (rows == r_conf)
     shared = jnp.sum((local[:, None] == local[None, :]) & (local[:, None] >= 0), axis=1) > 1
     local = jnp.where(shared & ~pyramid, -1, local)

@@ -45,7 +45,9 @@ reacquires in the same call.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -61,8 +63,8 @@ from .config import ARCSEC, PyramidConfig, Status
 from .device_database import DeviceDatabase
 from .false_match import false_match_probability
 from .pairs import PairDatabase
-from .pyramid import identify, padded_rows, typed_array
-from .pyramid_steps import compaction_order
+from .pyramid import as_numpy, identify, padded_rows, typed_array
+from .pyramid_steps import compaction
 
 
 class TrackingDatabase(eqx.Module):
@@ -264,7 +266,7 @@ def _track_scene(tdb: TrackingDatabase, config: TrackingConfig, v, m, mask, prio
     if config.magnitude_tolerance is not None:
         valid &= jnp.isfinite(m)
     # the first ``max_stars`` valid entries, in list order (``compact_scene``'s compaction)
-    use = compaction_order(valid)[: min(config.max_stars, n_max)]
+    use = compaction(valid)[0][: min(config.max_stars, n_max)]
     valid = valid[use]
     b = jnp.where(valid[:, None], v[use], 0.0)
     m = jnp.where(valid, m[use], 0.0)
@@ -412,30 +414,31 @@ def reacquire(
     lost = np.flatnonzero(np.asarray(result.status) != Status.IDENTIFIED)
     if lost.size == 0:
         return result
+    # rows picked and merged in numpy: jax would compile a gather and a scatter for every
+    # count of lost scenes; identify pads the batch itself (few compiled sizes)
     colours = getattr(scenes, "colours", None)
-    sub = _SubScenes(  # identify pads the batch itself (few compiled sizes)
-        jnp.asarray(scenes.vectors, jnp.float64)[lost],
-        jnp.asarray(scenes.magnitudes, jnp.float64)[lost],
-        jnp.asarray(scenes.mask, bool)[lost],
-        None if colours is None else jnp.asarray(colours)[lost],
+    sub = _SubScenes(
+        np.asarray(scenes.vectors, np.float64)[lost],
+        np.asarray(scenes.magnitudes, np.float64)[lost],
+        np.asarray(scenes.mask, bool)[lost],
+        None if colours is None else np.asarray(colours, np.float64)[lost],
     )
-    lis = identify(database, sub, pyramid)
-    k = jnp.sum(lis.ids >= 0, axis=1).astype(jnp.int32)
-    return Track(
-        result.ids.at[lost].set(lis.ids),
-        result.status.at[lost].set(lis.status),
-        result.attitudes.at[lost].set(lis.attitudes),
-        result.false_match.at[lost].set(lis.false_match),
-        result.n_matched.at[lost].set(k),
-        result.lost_in_space.at[lost].set(True),
-    )
+    lis = as_numpy(identify(database, sub, pyramid))
+    merged = {f.name: np.array(getattr(result, f.name)) for f in dataclasses.fields(result)}
+    merged["ids"][lost] = lis["ids"]
+    merged["status"][lost] = lis["status"]
+    merged["attitudes"][lost] = lis["attitudes"]
+    merged["false_match"][lost] = lis["false_match"]
+    merged["n_matched"][lost] = np.sum(lis["ids"] >= 0, axis=1)
+    merged["lost_in_space"][lost] = True
+    return Track(**{name: jnp.asarray(value) for name, value in merged.items()})
 
 
-class _SubScenes(eqx.Module):
-    vectors: Array
-    magnitudes: Array
-    mask: Array
-    colours: Array | None
+class _SubScenes(NamedTuple):
+    vectors: np.ndarray
+    magnitudes: np.ndarray
+    mask: np.ndarray
+    colours: np.ndarray | None
 
 
 __all__ = ["Track", "TrackingConfig", "TrackingDatabase", "prepare_tracking", "reacquire", "track"]
