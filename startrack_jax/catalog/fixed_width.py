@@ -142,7 +142,8 @@ def plain_numbers(
             return None
         filled = field != ord(" ")
         runs = filled[0] + np.sum(filled[1:] & ~filled[:-1], axis=0)
-        sign = (field == ord("+")) | (field == ord("-"))
+        minus = field == ord("-")
+        sign = minus | (field == ord("+"))
         leading_sign = sign[np.argmax(filled, axis=0), every]
         point = field == ord(".")
         digit = (field >= ord("0")) & (field <= ord("9"))
@@ -155,7 +156,7 @@ def plain_numbers(
         mantissa = np.sum(np.where(digit, field - ord("0"), 0) * 10**after, axis=0)
         decimals = np.sum(np.where(point, after, 0), axis=0)
         value = mantissa / 10.0**decimals
-        row[:] = np.where(blank, np.nan, np.where(np.any(field == ord("-"), axis=0), -value, value))
+        row[:] = np.where(blank, np.nan, np.where(np.any(minus, axis=0), -value, value))
     return rows
 
 
