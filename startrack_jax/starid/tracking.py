@@ -317,19 +317,21 @@ def _track_batch(tdb: TrackingDatabase, config: TrackingConfig, v, m, mask, prio
 def _checked_priors(prior_attitudes, prior_error_deg, b: int, max_window: float, tight: float):
     prior = np.asarray(prior_attitudes, np.float64)
     if prior.shape == (3, 3):
-        prior = np.broadcast_to(prior, (b, 3, 3))
+        prior = np.repeat(prior[None], b, axis=0)
     if prior.shape != (b, 3, 3):
         raise ValueError(f"prior_attitudes must be (3, 3) or ({b}, 3, 3), got {prior.shape}")
-    err = np.broadcast_to(np.asarray(prior_error_deg, np.float64), (b,))
-    finite = np.all(np.isfinite(prior), axis=(1, 2))
-    eye = np.einsum("bij,bkj->bik", prior[finite], prior[finite])
-    if finite.any() and (
-        np.max(np.abs(eye - np.eye(3))) > 1e-6 or np.min(np.linalg.det(prior[finite])) < 0
+    err = np.asarray(prior_error_deg, np.float64)  # np.full: broadcast_to costs 5 µs a call
+    err = np.full(b, float(err)) if err.ndim == 0 else np.broadcast_to(err, (b,))
+    given = prior[np.isfinite(prior).all(axis=(1, 2))]  # matmul, not einsum: 2x faster
+    if len(given) and (
+        np.abs(given @ given.transpose(0, 2, 1) - np.eye(3)).max() > 1e-6
+        or np.linalg.det(given).min() < 0
     ):
         raise ValueError("prior_attitudes must be rotation matrices (orthonormal, det +1)")
-    if np.any(err[np.isfinite(err)] < 0):
+    known = err[np.isfinite(err)]
+    if (known < 0).any():
         raise ValueError("prior_error_deg must be >= 0")
-    widest = np.max(np.radians(err[np.isfinite(err)]), initial=0.0) + tight
+    widest = (math.radians(known.max()) if len(known) else 0.0) + tight
     if widest > max_window:
         raise ValueError(
             f"prior error + k σ = {math.degrees(widest):.3g}° exceeds the table's max_window "
