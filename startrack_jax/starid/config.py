@@ -132,10 +132,9 @@ class PyramidConfig:
             min_sep_deg=None if self.min_sep_deg is None else 1.0,
         )
 
-    def tolerances(self, chance_probability: float, spurious_scale: float) -> Tolerances:
-        """The continuous part as arrays (``switches`` the rest); ``chance_probability`` and
-        ``spurious_scale`` are ``acceptance.chance_identification_probability`` and
-        ``acceptance.spurious_triangle_scale`` of the catalogue at this δθ."""
+    def tolerances(self, chance_probability: float) -> Tolerances:
+        """The continuous part as arrays (``switches`` the rest); ``chance_probability`` is
+        ``acceptance.chance_identification_probability`` of the catalogue at this δθ."""
         colours = [math.nan if t is None else t for t in self.colour_tolerances or ()]
         optional = (
             self.magnitude_tolerance,
@@ -147,10 +146,7 @@ class PyramidConfig:
         # other arguments; a one-scene identify is latency-bound)
         values = (self.tolerance_arcsec * ARCSEC, magnitude, colours, max_false_match)
         return Tolerances(
-            *(
-                np.asarray(x, np.float64)
-                for x in values + (chance_probability, spurious_scale, min_sep)
-            )
+            *(np.asarray(x, np.float64) for x in values + (chance_probability, min_sep))
         )
 
     def for_noise(self, sigma_arcsec: float, k: float = K_PAIR) -> PyramidConfig:
@@ -172,7 +168,6 @@ class Tolerances(eqx.Module):
         colours: colour-filter tolerances [mag], ``(len(colour_tolerances),)``.
         max_false_match: acceptance threshold on the false-match probability.
         chance_probability: p of one chance match (``acceptance`` module docstring).
-        spurious_scale: c N³ δθ³ / π of the triad's prior (``acceptance`` module docstring).
         min_sep: smallest usable separation [rad] (``min_sep_deg``; NaN: the database's).
     """
 
@@ -181,7 +176,6 @@ class Tolerances(eqx.Module):
     colours: Float[ArrayLike, " k"]
     max_false_match: Float[ArrayLike, ""]
     chance_probability: Float[ArrayLike, ""]
-    spurious_scale: Float[ArrayLike, ""]
     min_sep: Float[ArrayLike, ""]
 
 

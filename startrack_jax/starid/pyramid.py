@@ -46,7 +46,7 @@ from jax import lax
 from jaxtyping import Array, Float, Int
 
 from ..attitude import wahba_svd
-from .acceptance import chance_identification_probability, spurious_triangle_scale
+from .acceptance import chance_identification_probability
 from .config import COLLINEAR, PyramidConfig, Status, Tolerances
 from .device_database import DeviceDatabase, prepare_database
 from .false_match import binomial_tail
@@ -57,7 +57,6 @@ from .pyramid_steps import (
     first_kernel,
     kernel_stars,
     next_kernel,
-    triad_prior,
     triangles,
     with_triad,
 )
@@ -100,20 +99,15 @@ def _identify_scene(
         def skip(_):
             return none_ids, jnp.int32(-1), jnp.zeros((), bool)
 
-        def skip_prior(_):
-            return jnp.ones((), sc.v.dtype)
-
         conf_ids, r_conf, c_over = lax.cond(unique & (n > 3), confirmed, skip, None)
         three = with_triad(none_ids, (i, j, k), tri)
         done3 = unique & (n == 3)
         done4 = unique & (n > 3) & (r_conf >= 0) & ~c_over
         # step 8 (reference): acceptance by the false-match probability
-        prior = lax.cond(
-            unique, lambda _: triad_prior(db, config, tol, sc, (i, j, k)), skip_prior, None
-        )
-        found = jnp.sum(jnp.where(done3, three, conf_ids) >= 0) - 3
-        tail = binomial_tail(found, n - 3, p_chance)
-        p_kernel = jnp.minimum(1.0, (t + 1) * jnp.minimum(1.0, prior) * tail)
+        n_pyr = jnp.where(done3, 3, 4)
+        found = jnp.sum(jnp.where(done3, three, conf_ids) >= 0) - n_pyr
+        p_kernel = jnp.minimum(1.0, (t + 1) * binomial_tail(found, n - n_pyr, p_chance))
+        p_kernel = jnp.where(found > 0, p_kernel, 1.0)
         if config.mirror_test:  # reference proper_match: the whole match's handedness
             cand = jnp.where(done3, three, conf_ids)
             b_r = jnp.einsum(
@@ -303,10 +297,8 @@ def identify(
         )
     if vectorise is None:
         vectorise = jax.default_backend() != "cpu"
-    n_cat, delta = db.vectors.shape[0], config.tolerance_arcsec
     tol = config.tolerances(
-        chance_identification_probability(n_cat, delta),
-        spurious_triangle_scale(n_cat, delta, config.mirror_check_all_triads),
+        chance_identification_probability(db.vectors.shape[0], config.tolerance_arcsec)
     )
     # padding (docstring): a compile costs ≈ 2.5 s on CPU, an empty scene ≈ 28 µs and a scene
     # ≈ 150 µs, so it costs at most ≈ 19 % on a small batch and 1 % on a large one

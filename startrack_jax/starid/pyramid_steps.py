@@ -171,28 +171,6 @@ def filters(db: DeviceDatabase, config: PyramidConfig, tol: Tolerances, sc: Scen
     return ok
 
 
-def triad_prior(
-    db: DeviceDatabase, config: PyramidConfig, tol: Tolerances, sc: SceneStars, kernel
-) -> Array:
-    """The triad's prior E (``acceptance`` module docstring; reference
-    ``acceptance.spurious_triangles``): the expected number of spurious catalogue triangles
-    matching kernel (i, j, k), from its geometry and the catalogue fraction each of its stars'
-    filters pass; inf for a collinear triad. A scalar."""
-    dtype = sc.v.dtype  # jnp.mean of a bool array is float32 whatever x64 says
-    fractions = jnp.stack(
-        [jnp.mean(filters(db, config, tol, sc, o, slice(None)), dtype=dtype) for o in kernel]
-    )
-    b_i, b_j, b_k = (sc.v[o] for o in kernel)
-    sines = (
-        jnp.linalg.norm(jnp.cross(b_i, b_j))
-        * jnp.linalg.norm(jnp.cross(b_i, b_k))
-        * jnp.linalg.norm(jnp.cross(b_j, b_k))
-    )
-    volume = jnp.abs(b_i @ jnp.cross(b_j, b_k))
-    e = tol.spurious_scale * jnp.prod(fractions) * sines / jnp.where(volume > 0, volume, 1.0)
-    return jnp.where(volume > 0, e, jnp.inf)
-
-
 def triangles(
     db: DeviceDatabase,
     config: PyramidConfig,

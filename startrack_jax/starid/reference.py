@@ -48,16 +48,14 @@ Algorithm (n = number of valid observed stars; i, j, k, r index the observed lis
    judged: three separations are also met at the crossing reflected through the triad, and
    one such star, degrees from where it is seen, can pull the attitude of step 9 by degrees.
 8. Acceptance (not in the thesis; off unless ``max_false_match`` is set): the confirmed
-   kernel's false-match probability P (``acceptance``: the triad's prior E, Mortari et al.
-   2004, from its geometry and its stars' filters; k stars identified beyond the triad, the
-   confirming star included, of the n − 3 others; T = kernels tried so far, this one
-   included) must be below ``max_false_match``; otherwise the kernel is rejected and the next
-   is tried. Every identified scene reports its P (1 where not identified). With
-   ``mirror_test`` a kernel is also rejected when its identified stars fit the sky only with
-   a reflection, det(Σ bᵢ rᵢᵀ) ≤ ``COLLINEAR`` (``proper_match``): separations — all that
-   confirmation and the remaining stars test — are blind to handedness, and a near-collinear
-   triad can pass Eq. 5.1 by noise, so the handedness of the whole match is checked, not
-   only the triad's.
+   kernel's false-match probability P (``acceptance``: k stars identified beyond the pyramid's
+   3 or 4, of the n − 3 or n − 4 others, T = kernels tried so far, this one included) must be
+   below ``max_false_match``; otherwise the kernel is rejected and the next is tried. Every
+   identified scene reports its P (1 where not identified). With ``mirror_test`` a kernel is
+   also rejected when its identified stars fit the sky only with a reflection,
+   det(Σ bᵢ rᵢᵀ) ≤ ``COLLINEAR`` (``proper_match``): separations — all that confirmation and
+   the remaining stars test — are blind to handedness, and a near-collinear triad can pass
+   Eq. 5.1 by noise, so the handedness of the whole match is checked, not only the triad's.
 9. The attitude is the Wahba/SVD solution (``estimate_attitude``) of all identified stars,
    equal weights; rows are tracker axes in the catalogue frame (as ``observe.Truth``).
 
@@ -91,13 +89,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..attitude import estimate_attitude
-from .acceptance import (
-    near_prediction,
-    proper_match,
-    pyramid_false_match,
-    spurious_triangle_scale,
-    spurious_triangles,
-)
+from .acceptance import near_prediction, proper_match, pyramid_false_match
 from .config import ARCSEC, COLLINEAR, PyramidConfig, Status
 from .kernels import kernel_sequence
 from .kvector import kvector_query
@@ -175,8 +167,6 @@ class _Scene:
         min_sep = db.min_sep_deg if config.min_sep_deg is None else config.min_sep_deg
         self.usable = self.theta >= math.radians(min_sep)
         self.delta = config.tolerance_arcsec * ARCSEC
-        handed = config.mirror_check_all_triads
-        self.spurious_scale = spurious_triangle_scale(db.n_stars, config.tolerance_arcsec, handed)
         self._windows: dict[tuple[int, int], np.ndarray] = {}
         self._partners: dict[tuple[int, int, int], np.ndarray] = {}
 
@@ -256,17 +246,6 @@ class _Scene:
                 for c, tol in enumerate(cfg.colour_tolerances):
                     ok &= _passes(self.c[o, c], db.colours[tri[:, col], c], tol)
         return tri[ok]
-
-    def fractions(self, obs: tuple[int, int, int]) -> np.ndarray:
-        """The fraction of catalogue stars passing each observed star's magnitude and colour
-        filters (the triad's prior, ``acceptance``), ``(3,)``."""
-        db, cfg = self.db, self.config
-        ok = np.ones((3, db.n_stars), bool)
-        for row, o in enumerate(obs):
-            ok[row] &= _passes(self.m[o], db.magnitudes, cfg.magnitude_tolerance)
-            for c, tol in enumerate(cfg.colour_tolerances or ()):
-                ok[row] &= _passes(self.c[o, c], db.colours[:, c], tol)
-        return np.mean(ok, axis=1)
 
     def purge_mirrors(self, tri: np.ndarray, obs: tuple[int, int, int]) -> np.ndarray:
         """Drop mirror triangles (Eq. 5.1); a triad collinear to ``COLLINEAR`` has no
@@ -411,9 +390,8 @@ def _identify_once(
         if config.mirror_test and not proper_match(v, database.vectors, local):
             saw_rejected = True
             continue  # step 8: the match as a whole is mirrored
-        prior = spurious_triangles(sc.spurious_scale, sc.fractions((i, j, k)), v[[i, j, k]])
         prob = pyramid_false_match(
-            local, n, prior, database.n_stars, config.tolerance_arcsec, t + 1
+            local, n, r_conf >= 0, database.n_stars, config.tolerance_arcsec, t + 1
         )
         if config.max_false_match is not None and not prob < config.max_false_match:
             saw_rejected = True

@@ -121,52 +121,21 @@ def test_mirror_image_exactly_where_the_true_sky_is_identified(setup):
     assert np.mean(true["status"] == Status.IDENTIFIED) > 0.9  # identifiable thesis scenes
 
 
-def _prior_by_spherical_trigonometry(database, cfg, v, m, c):
-    """The triad's prior E (``acceptance`` module docstring), computed independently: the angle
-    at the third vertex by the spherical law of cosines, the filter fractions by counting."""
-    a, b, g = (math.acos(np.clip(v[x] @ v[y], -1, 1)) for x, y in ((0, 1), (0, 2), (1, 2)))
-    gamma_k = math.acos((math.cos(a) - math.cos(b) * math.cos(g)) / (math.sin(b) * math.sin(g)))
-    n = database.n_stars
-    frac = 1.0
-    for o in range(3):
-        ok = np.abs(database.magnitudes - m[o]) < cfg.magnitude_tolerance
-        for col, t in enumerate(cfg.colour_tolerances or ()):
-            ok &= ~(np.abs(database.colours[:, col] - c[o, col]) >= t)
-        frac *= np.mean(ok)
-    rho = n / (4 * math.pi)
-    d = cfg.tolerance_arcsec * ARCSEC
-    return (
-        n * rho * 2 * math.pi * math.sin(a) * 2 * d * rho * (2 * d) ** 2 / math.sin(gamma_k) * frac
-    )
-
-
-@pytest.mark.parametrize("colours", [False, True])
-def test_false_match_probability_formula(setup, colours):
-    cfg = dataclasses.replace(CONFIG, max_false_match=None, mirror_test=False)
-    if colours:
-        cfg = dataclasses.replace(cfg, colour_tolerances=(0.9, 0.9))
+def test_false_match_probability_formula(setup):
     sc, _ = ob.simulate(setup.index, setup.observation, jax.random.PRNGKey(7), 50)
-    out = pyr.as_numpy(identify(setup.database, sc, cfg))
+    out = pyr.as_numpy(
+        identify(
+            setup.database, sc, dataclasses.replace(CONFIG, max_false_match=None, mirror_test=False)
+        )
+    )
     from startrack_jax.starid.acceptance import chance_identification_probability
 
-    p = chance_identification_probability(setup.database.n_stars, cfg.tolerance_arcsec)
-    checked = 0
+    p = chance_identification_probability(setup.database.n_stars, CONFIG.tolerance_arcsec)
     for s in np.flatnonzero(out["status"] == Status.IDENTIFIED)[:10]:
         n = int(np.sum(np.asarray(sc.mask[s])))
-        k = int(np.sum(out["ids"][s] >= 0)) - 3  # the confirming star and the rest
-        triad = out["kernels"][s, :3]
-        prior = _prior_by_spherical_trigonometry(
-            setup.database,
-            cfg,
-            np.asarray(sc.vectors[s])[triad],
-            np.asarray(sc.magnitudes[s])[triad],
-            np.asarray(sc.colours[s])[triad],
-        )
-        tail = stats.binom.sf(k - 1, n - 3, p)
-        want = min(1.0, out["n_kernels"][s] * min(1.0, prior) * tail)
+        k = int(np.sum(out["ids"][s] >= 0)) - 4
+        want = 1.0 if k <= 0 else min(1.0, out["n_kernels"][s] * stats.binom.sf(k - 1, n - 4, p))
         assert out["false_match"][s] == pytest.approx(want, rel=1e-9)
-        checked += want < 1
-    assert checked  # the prior made some P informative, not all capped at 1
 
 
 def test_random_points_accepted_no_more_than_the_threshold_allows(setup):
