@@ -55,6 +55,8 @@ class NightTestResult:
         found: frames in which the star was found in all planes, ``(n,)``.
         n_pixels: cluster sizes, ``(n, n_frames, P)`` (NaN where not found).
         x, magnitude: centroids x [px] and m_obs [mag], same shape.
+        captured: the cluster's share of the star's whole signal in that frame (its mean total
+            with that frame's extinction, PRNU mean 1), same shape (§3.6.7's light capture).
         b_ref: B_ref per plane [16-bit digital units].
         background_sigma: mean σ_bkg per plane [16-bit digital units].
     """
@@ -68,6 +70,7 @@ class NightTestResult:
     n_pixels: np.ndarray
     x: np.ndarray
     magnitude: np.ndarray
+    captured: np.ndarray
     b_ref: np.ndarray
     background_sigma: np.ndarray
 
@@ -194,10 +197,15 @@ def night_test(
         + (state.dark_e_s * camera.exposure_s + state.offset_e + state.column_e[:, None, :]) / epa
     )
     b_ref = vega_b_ref(camera)
+    whole = (  # mean total signal of each named star per plane, no extinction [16-bit DU]
+        DIGITAL_UNIT_SCALE
+        * np.asarray(star_electrons(camera, field.v_mag[rows], field.temperature[rows])).T
+        / epa
+    )
     p = camera.n_planes
     jit = np.asarray(jax.random.uniform(k_jit, (n_frames, 2), minval=-1, maxval=1)) * jitter_px
     shape = (len(names), n_frames, p)
-    n_pix, xs, mags = (np.full(shape, np.nan) for _ in range(3))
+    n_pix, xs, mags, captured = (np.full(shape, np.nan) for _ in range(4))
     sig = np.zeros((n_frames, p))
     for f, k in enumerate(jax.random.split(k_frames, n_frames)):
         a = (
@@ -223,8 +231,10 @@ def night_test(
             bright = np.asarray(stars.brightness[q])[best[ok]]
             with np.errstate(invalid="ignore", divide="ignore"):
                 mags[ok, f, q] = -2.5 * np.log10(bright / b_ref[q])  # Eq. 3.8
+            dimmed = whole[ok, q] * 10 ** (-0.4 * ext[f, rows[ok]])
+            captured[ok, f, q] = bright / dimmed
     all_planes = np.all(np.isfinite(xs), axis=2)
-    for arr in (n_pix, xs, mags):
+    for arr in (n_pix, xs, mags, captured):
         arr[~all_planes] = np.nan
     return NightTestResult(
         names,
@@ -236,6 +246,7 @@ def night_test(
         n_pix,
         xs,
         mags,
+        captured,
         b_ref,
         sig.mean(axis=0),
     )
