@@ -116,8 +116,10 @@ def trimmed_mean(
 ) -> Float[Array, "..."]:
     """Mean along ``axis`` of ``sample`` without its ``n_reject`` largest entries (static).
 
-    For few rejections (≤ 16) the largest entries are removed one at a time (max, mask), which
-    on XLA's CPU backend is 4× faster than sorting 136 values per column; otherwise it sorts.
+    For few rejections (≤ 16) the largest entries are removed one at a time (the first entry
+    equal to the max, masked), which on XLA's CPU backend is ≈ 12× faster than sorting 136 values
+    per column; otherwise it sorts. (The first maximal entry is found as the argmax of
+    ``s == max``: an argmax over the floats themselves takes 2.5× as long.)
     """
     n = sample.shape[axis]
     s = jnp.moveaxis(sample, axis, -1)
@@ -127,8 +129,9 @@ def trimmed_mean(
     removed = jnp.zeros_like(total)
     pos = jnp.arange(n)
     for _ in range(n_reject):
-        k = jnp.argmax(s, axis=-1)
-        removed = removed + jnp.max(s, axis=-1)
+        largest = jnp.max(s, axis=-1, keepdims=True)
+        removed = removed + largest[..., 0]
+        k = jnp.argmax(s == largest, axis=-1)
         s = jnp.where(pos == k[..., None], -jnp.inf, s)
     return (total - removed) / (n - n_reject)
 
