@@ -65,7 +65,7 @@ def test_night_test_small_frame():
     assert np.all(res.b_ref > 0)
     # §3.6.7's light capture: a bright star's cluster holds most of its light and never more
     # than all of it (shot noise on ~2.5e5 e⁻ and the background fit aside: 2 %); a unit slip
-    # (ADU for 16-bit units, or the fill factor twice) would put it far outside
+    # (ADU against 16-bit units: a factor 16) would put it far outside
     assert np.all((res.captured > 0.5) & (res.captured <= 1.02))
 
 
