@@ -165,10 +165,8 @@ def run_night_test(p: NightTest, seed: int) -> RunResult:
             if k in ("b", "g", "r") or k.startswith("sigma_"):
                 q[f"{row['star']} {k}"] = v
         q[f"{row['star']} catalogue V"] = row["V"]
-    for name, share in zip(res.names, res.captured, strict=True):  # §3.6.7: all planes, frames
-        q[f"{name} light captured in the cluster"] = (
-            float(np.nanmean(share)) if np.isfinite(share).any() else math.nan
-        )
+    for name, share in res.light_captured().items():
+        q[f"{name} light captured in the cluster"] = share
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     v = res.v_mag
     for i, plane in enumerate(res.planes):

@@ -106,6 +106,10 @@ class NightTestResult:
             rows.append(row)
         return rows
 
+    def light_captured(self) -> dict[str, float]:
+        """§3.6.7: each star's mean captured share over planes and frames found."""
+        return {name: _mean(self.captured[k]) for k, name in enumerate(self.names)}
+
 
 def _mean(a) -> float:
     a = np.asarray(a, float)
@@ -119,14 +123,20 @@ def _sd(a) -> float:
     return float(a.std(ddof=1)) if a.size >= 2 else math.nan
 
 
+def total_signal(camera: Camera, v_mag, temperature) -> np.ndarray:
+    """DIGITAL_UNIT_SCALE × the mean total signal [ADU] of stars of V ``(n,)`` and temperature
+    ``(n,)`` [K] (PRNU mean 1, no saturation): ``(n, P)`` [16-bit digital units]."""
+    e = np.asarray(star_electrons(camera, jnp.asarray(v_mag), jnp.asarray(temperature)))
+    return DIGITAL_UNIT_SCALE * e.T / camera.electrons_per_adu
+
+
 def vega_b_ref(camera: Camera, vega_v: float = 0.03, vega_bv: float = 0.0) -> np.ndarray:
-    """B_ref per plane [16-bit digital units]: DIGITAL_UNIT_SCALE × the mean total signal
-    [ADU] of a black body with Vega's V and B−V (PRNU mean 1, no saturation)."""
+    """B_ref per plane [16-bit digital units]: the total signal of a black body with Vega's V
+    and B−V."""
     from photometry import temperature_from_colour
 
     t = temperature_from_colour(jnp.asarray([vega_bv]), "B", "V")
-    e = np.asarray(star_electrons(camera, jnp.asarray([vega_v]), t))[:, 0]
-    return DIGITAL_UNIT_SCALE * e / camera.electrons_per_adu
+    return total_signal(camera, [vega_v], t)[0]
 
 
 def night_test(
@@ -197,11 +207,7 @@ def night_test(
         + (state.dark_e_s * camera.exposure_s + state.offset_e + state.column_e[:, None, :]) / epa
     )
     b_ref = vega_b_ref(camera)
-    whole = (  # mean total signal of each named star per plane, no extinction [16-bit DU]
-        DIGITAL_UNIT_SCALE
-        * np.asarray(star_electrons(camera, field.v_mag[rows], field.temperature[rows])).T
-        / epa
-    )
+    whole = total_signal(camera, field.v_mag[rows], field.temperature[rows])  # no extinction
     p = camera.n_planes
     jit = np.asarray(jax.random.uniform(k_jit, (n_frames, 2), minval=-1, maxval=1)) * jitter_px
     shape = (len(names), n_frames, p)
@@ -221,6 +227,7 @@ def night_test(
         stars = extract_stars(img, max_stars=max_stars, max_lit_pixels=max_lit_pixels, bias=bias)
         sig[f] = np.asarray(stars.background.std)
         sx, sy, sm = (np.asarray(q) for q in (stars.x, stars.y, stars.mask))
+        dimmed = whole * 10 ** (-0.4 * ext[f, rows])[:, None]  # this frame's whole signal
         for q in range(p):
             d2 = (sx[q][None] - tx[:, None]) ** 2 + (sy[q][None] - ty[:, None]) ** 2
             d2 = np.where(sm[q][None], d2, np.inf)
@@ -231,8 +238,7 @@ def night_test(
             bright = np.asarray(stars.brightness[q])[best[ok]]
             with np.errstate(invalid="ignore", divide="ignore"):
                 mags[ok, f, q] = -2.5 * np.log10(bright / b_ref[q])  # Eq. 3.8
-            dimmed = whole[ok, q] * 10 ** (-0.4 * ext[f, rows[ok]])
-            captured[ok, f, q] = bright / dimmed
+            captured[ok, f, q] = bright / dimmed[ok, q]
     all_planes = np.all(np.isfinite(xs), axis=2)
     for arr in (n_pix, xs, mags, captured):
         arr[~all_planes] = np.nan
