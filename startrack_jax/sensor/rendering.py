@@ -36,6 +36,7 @@ from ..catalog import StarTable
 from ..projection import CameraGeometry, vector_to_pixel
 from .camera import SUN_TEMPERATURE_K, Camera
 from .fixed_pattern import SensorState, sensor_state
+from .shot_noise import poisson
 
 DEFAULT_DEVICE_KEY = 20170801  # the device a ``state=None`` render uses (a fixed pattern)
 
@@ -265,7 +266,7 @@ def sample_electrons(
     k_shot, k_read = jax.random.split(key)
     t = camera.exposure_s
     mean = state.gain * (signal_e + camera.sky_e_s[:, None, None] * t) + state.dark_e_s * t
-    n = jax.random.poisson(k_shot, jnp.maximum(mean, 0.0), mean.shape).astype(float)
+    n = poisson(k_shot, jnp.maximum(mean, 0.0))
     fw = camera.full_well_e
     n = jnp.minimum(n - camera.pixel_nonlinearity * n * n / fw, fw)
     return (
