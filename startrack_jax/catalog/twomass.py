@@ -22,7 +22,6 @@ Policies:
 from __future__ import annotations
 
 import io
-import re
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -85,16 +84,14 @@ def _parse(record: str) -> tuple[float | bool, ...]:
 
 _COLUMNS = (_RA, _DEC, 6, 8, 10, 12, 14, 16, _PH_QUAL, _CC_FLG)
 _BLOCK_DTYPE = np.dtype([(f"f{i}", "f8") for i in range(8)] + [("q", "U8"), ("cc", "U8")])
+# bytes a plain block may hold: printable ASCII but '_' (float() reads "1_0") and the padding
+# and record separators; control characters are what float() strips but number refuses
+_PLAIN = bytes(c for c in range(128) if (32 <= c < 127 and c != ord("_")) or c in b"\t\n\r")
 
 
-# control characters that float() strips or rejects but fixed_width.number refuses (tab and CR
-# are padding, LF separates records)
-_CONTROL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
-
-
-def _fields_per_record_are(text: str, count: int) -> bool:
-    """Whether every ``\\n``-separated record of ``text`` has ``count`` '|'-separated fields."""
-    codes = np.frombuffer(text.encode("ascii"), dtype=np.uint8)
+def _fields_per_record_are(data: bytes, count: int) -> bool:
+    """Whether every ``\\n``-separated record of ``data`` has ``count`` '|'-separated fields."""
+    codes = np.frombuffer(data, dtype=np.uint8)
     starts = np.concatenate([[0], np.flatnonzero(codes == ord("\n")) + 1])
     per_record = np.add.reduceat(codes == ord("|"), starts, dtype=np.int32)
     return bool(np.all(per_record == count - 1))
@@ -107,10 +104,10 @@ def _parse_block(records: list[str]) -> np.ndarray | None:
     ``_``, control characters other than padding), no blank, padded or overflowing number, no
     null position, ph_qual of exactly 3 letters and cc_flg of 3 letters or digits."""
     text = "\n".join(records)
-    if not _fields_per_record_are(text, _FIELDS):
+    data = text.encode("ascii")
+    if not _fields_per_record_are(data, _FIELDS) or data.translate(None, _PLAIN):
         return None
-    lowered = text.lower()
-    if "nan" in lowered or "inf" in lowered or "_" in text or _CONTROL.search(text):
+    if b"nan" in data.lower():  # loadtxt reads it as NaN, which would pass for a null
         return None
     try:
         table = np.loadtxt(
@@ -124,10 +121,9 @@ def _parse_block(records: list[str]) -> np.ndarray | None:
         )
     except ValueError:
         return None
-    values = np.stack([table[f"f{i}"] for i in range(8)])
-    quality, cc = table["q"], table["cc"]
+    values, quality, cc = np.stack([table[f"f{i}"] for i in range(8)]), table["q"], table["cc"]
     if (
-        np.isinf(values).any()
+        np.isinf(values).any()  # "inf", "1e999"
         or np.isnan(values[:2]).any()
         or (np.char.str_len(quality) != 3).any()
         or (np.char.str_len(cc) != 3).any()
