@@ -282,48 +282,52 @@ def run_sky_map(p: SkyMap, seed: int) -> RunResult:
     return RunResult(q, {}, {"sky_map": fig})
 
 
+MIN_PRODUCTS = 5  # Fig. 7.8 is drawn with products only from this many (issue 12)
+
+
 @dataclass(frozen=True)
 class CommercialTrackers:
     """Fig. 7.8: reported accuracy of commercial trackers against θ = G D⁻² t^−½.
 
-    The packaged table (``bound/data/commercial_trackers.csv``) gives no exposure times, so
-    each tracker is drawn as a segment over ``exposure_range`` [s], labelled as an assumption.
+    A product is placed only where its sources publish all three of D, the exposure time and
+    the accuracy (``bound/data/commercial_trackers.csv``): nothing is assumed. With fewer than
+    ``MIN_PRODUCTS`` such products the figure shows the bound lines alone and the run says so
+    (the quantity "products placed"), with no median gap.
     """
 
     g_lower: float  # G of the lower-bound line [rad m² s^½], e.g. from fig_7_7
     g_upper: float
-    exposure_range: tuple[float, float] = (0.05, 0.5)
 
 
 def run_commercial_trackers(p: CommercialTrackers, seed: int) -> RunResult:
     rows = bound.load_trackers()
-    q, table = {}, []
+    placed = [
+        r
+        for r in rows
+        if np.isfinite(r.diameter) and np.isfinite(r.exposure) and np.isfinite(r.theta_rms_arcsec)
+    ]
+    q = {"products in the table": float(len(rows)), "products placed": float(len(placed))}
     fig, ax = plt.subplots(figsize=(7, 5))
     x = np.geomspace(1e-4, 1.0, 50)
     for g, style in ((p.g_lower, "k-"), (p.g_upper, "k--")):
         ax.loglog(x, np.rad2deg(g / x) * 3600, style, lw=1, label=f"bound, G = {g:.2g}")
-    gaps = []
-    for row in rows:
-        if not (np.isfinite(row.diameter) and np.isfinite(row.theta_rms_arcsec)):
-            continue
-        lo, hi = (row.diameter**2 * np.sqrt(e) for e in p.exposure_range)
-        ax.plot([lo, hi], [row.theta_rms_arcsec] * 2, "-o", ms=3, label=row.product)
-        bound_mid = np.rad2deg(p.g_upper / np.sqrt(lo * hi)) * 3600
-        gap = float(np.log10(row.theta_rms_arcsec / bound_mid))
-        gaps.append(gap)
-        q[f"{row.product}: log10(reported / bound)"] = gap
-        table.append(
-            dict(
-                product=row.product,
-                D_m=row.diameter,
-                theta_rms_arcsec=row.theta_rms_arcsec,
-                log10_gap=gap,
-            )
-        )
-    q["trackers placed"] = float(len(gaps))
-    q["trackers in table"] = float(len(rows))
-    if gaps:
+    table = []
+    if len(placed) >= MIN_PRODUCTS:
+        gaps = []
+        for row in placed:
+            at = row.diameter**2 * np.sqrt(row.exposure)
+            ax.plot([at], [row.theta_rms_arcsec], "o", ms=4, label=row.product)
+            gap = float(np.log10(row.theta_rms_arcsec / (np.rad2deg(p.g_upper / at) * 3600)))
+            gaps.append(gap)
+            q[f"{row.product}: log10(reported / bound)"] = gap
+            table.append(dict(product=row.product, log10_gap=gap))
         q["median log10(reported / bound)"] = float(np.median(gaps))
-    ax.set(xlabel="D² t^½ [m² s^½] (segments: assumed exposure range)", ylabel="θ_rms [arcsec]")
+    else:
+        ax.set_title(
+            f"{len(placed)} of {len(rows)} products have a published D, exposure and accuracy "
+            f"(fewer than {MIN_PRODUCTS}): bound lines only",
+            fontsize=8,
+        )
+    ax.set(xlabel="D² t^½ [m² s^½]", ylabel="θ_rms [arcsec]")
     ax.legend(fontsize=7)
     return RunResult(q, {"trackers": table}, {"fig_7_8": fig})

@@ -68,7 +68,11 @@ class FalseMatchCalibration:
     n_scenes: int = 2_000_000
     n_points: int = 10
     false_star_rate: float = 10.0
+    more_false_star_rates: tuple[float, ...] = ()
     scale_error: float = 0.02
+    scale_below: bool = False
+    double_fraction: float = 0.0
+    double_sep_arcsec: tuple[float, float] = (30.0, 600.0)
     threshold: float = 1e-3
     min_events: int = 10
     chunk: int = 20_000
@@ -112,6 +116,44 @@ def _mirrored(scenes: ob.Scenes) -> ob.Scenes:
         scenes.colours,
         scenes.mask,
     )
+
+
+def _with_close_doubles(
+    key: jax.Array,
+    start: int,
+    scenes: ob.Scenes,
+    truth: ob.Truth,
+    fraction: float,
+    sep_rad: np.ndarray,
+) -> tuple[ob.Scenes, ob.Truth]:
+    """Scenes ``start`` … with a false companion (truth id −1) beside each star with
+    probability ``fraction``: separation uniform in ``sep_rad`` [rad], position angle
+    uniform, 0–2 mag fainter, colour unknown (NaN); each scene re-sorted by magnitude. Scene
+    i's companions come from ``fold_in(key, i)`` alone."""
+    v, m, c = (np.asarray(a) for a in (scenes.vectors, scenes.magnitudes, scenes.colours))
+    mask, ids = np.asarray(scenes.mask), np.asarray(truth.ids)
+    b, n = mask.shape
+    draw = jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(key, i), (n, 4), jnp.float64))
+    u = np.asarray(draw(jnp.arange(start, start + b)))
+    sep = sep_rad[0] + u[..., 1] * (sep_rad[1] - sep_rad[0])
+    angle = 2 * np.pi * u[..., 2]
+    with np.errstate(invalid="ignore", divide="ignore"):  # masked slots may hold zeros
+        e1 = np.cross(v, np.array([0.0, 0.0, 1.0]))  # stars lie near +z: e1 is never ~0
+        e1 /= np.linalg.norm(e1, axis=-1, keepdims=True)
+        e2 = np.cross(v, e1)
+        turn = np.cos(angle)[..., None] * e1 + np.sin(angle)[..., None] * e2
+        w = np.cos(sep)[..., None] * v + np.sin(sep)[..., None] * turn
+        w /= np.linalg.norm(w, axis=-1, keepdims=True)
+    vv = np.concatenate([v, w], 1)
+    mm = np.concatenate([m, m + 2.0 * u[..., 3]], 1)
+    cc = np.concatenate([c, np.full_like(c, np.nan)], 1)
+    kk = np.concatenate([mask, mask & (u[..., 0] < fraction)], 1)
+    ii = np.concatenate([ids, np.full_like(ids, -1)], 1)
+    order = np.argsort(np.where(kk, mm, np.inf), axis=1, kind="stable")
+    take = lambda x: np.take_along_axis(x, order.reshape(order.shape + (1,) * (x.ndim - 2)), 1)  # noqa: E731
+    ii = np.where(take(kk), take(ii), -1)
+    out = ob.Scenes(take(vv), take(mm), take(cc), take(kk))
+    return out, dataclasses.replace(truth, ids=ii)
 
 
 def _chunk_outcomes(setup, cfg, scenes, truth):
@@ -201,6 +243,7 @@ def _calibrate(p: FalseMatchCalibration, seed: int, records: _Records) -> RunRes
     fov = setup.observation.fov_deg
     key = jax.random.PRNGKey(seed)
     points_key = jax.random.fold_in(key, 0x504F494E)  # "POIN": apart from the simulator's
+    doubles_key = jax.random.fold_in(key, 0x44424C45)  # "DBLE"
     noisy = dataclasses.replace(
         setup.observation, false_stars=ob.FalseStars(rate=p.false_star_rate)
     )
@@ -208,17 +251,35 @@ def _calibrate(p: FalseMatchCalibration, seed: int, records: _Records) -> RunRes
     def simulated(obs, start, n):
         return ob.simulate(setup.index, obs, key, n, start=start)
 
-    def rescaled(start, n):
+    def rescaled(factor):
+        def make(start, n):
+            scenes, truth = simulated(setup.observation, start, n)
+            return _rescaled(scenes, factor), truth
+
+        return make
+
+    def with_false_stars(rate):
+        obs = dataclasses.replace(setup.observation, false_stars=ob.FalseStars(rate=rate))
+        return lambda s, n: simulated(obs, s, n)
+
+    def doubled(start, n):
         scenes, truth = simulated(setup.observation, start, n)
-        return _rescaled(scenes, 1 + p.scale_error), truth
+        sep = np.radians(np.asarray(p.double_sep_arcsec) / 3600)
+        return _with_close_doubles(doubles_key, start, scenes, truth, p.double_fraction, sep)
 
     sets = {
         "random points": lambda s, n: (_random_points(points_key, s, n, p.n_points, fov), None),
         "mirrored sky": lambda s, n: (_mirrored(simulated(setup.observation, s, n)[0]), None),
-        f"scale {1 + p.scale_error:g}": rescaled,
+        f"scale {1 + p.scale_error:g}": rescaled(1 + p.scale_error),
         f"false stars {p.false_star_rate:g}": lambda s, n: simulated(noisy, s, n),
         "thesis scenes": lambda s, n: simulated(setup.observation, s, n),
     }
+    if p.scale_below:  # the sets added after the first five
+        sets[f"scale {1 - p.scale_error:g}"] = rescaled(1 - p.scale_error)
+    for rate in p.more_false_star_rates:
+        sets[f"false stars {rate:g}"] = with_false_stars(rate)
+    if p.double_fraction > 0:
+        sets["close doubles"] = doubled
     chunks = [(s, min(s + p.chunk, p.n_scenes)) for s in range(0, p.n_scenes, p.chunk)]
 
     def wrong_p(make, start, stop):

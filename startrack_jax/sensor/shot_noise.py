@@ -9,7 +9,7 @@ the whole array. ``poisson`` instead:
    method for generating Poisson random variables", the algorithm ``jax.random.poisson``
    and numpy use for λ ≥ 10) for every pixel with λ ≥ 10; 75 % (λ = 10) to 89 % (λ → ∞) are
    accepted;
-2. gathers the rejected pixels into a buffer 5/16 of the size and draws them again the
+2. gathers the rejected pixels into a buffer a quarter of the size and draws them again the
    same way, level by level, until the buffer is small;
 3. draws whatever is left — the last small buffer, the λ < 10 pixels, and any rejects a
    buffer had no room for — in place, with loops that run until none is left (none, usually,
@@ -117,13 +117,15 @@ def _draw_loops(key: jax.Array, lam: Array, value: Array, todo: Array) -> Array:
 
 def _first_true(mask: Bool[Array, " n"], m: int) -> Int[Array, " m"]:
     """Indices of the first ``m`` True elements of ``mask``, in order, padded with n
-    (``jnp.nonzero(mask, size=m, fill_value=n)``, by an int32 cumulative count in rows of
-    1024, which XLA-CPU runs several times faster)."""
+    (``jnp.nonzero(mask, size=m, fill_value=n)``), by an int32 cumulative count in rows of
+    1024 (XLA-CPU runs jnp.nonzero's one long cumsum 2–4x slower)."""
     n = mask.shape[0]
-    width = 1024 if n % 1024 == 0 else n
-    count = jnp.cumsum(mask.astype(jnp.int32).reshape(-1, width), axis=1)
+    rows = -(-n // 1024)
+    padded = jnp.pad(mask, (0, 1024 * rows - n)).astype(jnp.int32).reshape(rows, 1024)
+    count = jnp.cumsum(padded, axis=1)
     before = jnp.cumsum(count[:, -1]) - count[:, -1]
-    slot = jnp.where(mask, (count + before[:, None]).reshape(-1) - 1, m)
+    rank = (count + before[:, None]).reshape(-1)[:n] - 1
+    slot = jnp.where(mask, rank, m)
     index = jnp.arange(n, dtype=jnp.int32)
     return jnp.full(m, n, jnp.int32).at[slot].set(index, mode="drop", unique_indices=True)
 
@@ -135,7 +137,9 @@ def _poisson_flat(key: jax.Array, lam: Float[Array, " n"]) -> Float[Array, " n"]
     k_here, k_buffer, k_rest = jax.random.split(key, 3)
     value, ok = _ptrs_proposal(k_here, lam)
     rejected = ~ok & (lam >= PTRS_MIN_LAMBDA)
-    idx = _first_true(rejected, (5 * n) // 16)  # PTRS rejects ≤ 25 % (λ = 10), 12 % (10³)
+    # PTRS rejects 25 % at λ = 10, 12 % at 10³: a quarter (powers of two, measured fastest:
+    # 3/8 and 1/2 cost 1.4x) — what overflows is drawn in place
+    idx = _first_true(rejected, n // 4)
     redrawn = _poisson_flat(k_buffer, lam.at[idx].get(mode="fill", fill_value=0.0))
     # NaN marks a pixel still to draw: a reject the buffer had no room for, or λ in (0, 10)
     value = jnp.where(ok | (lam <= 0), jnp.where(lam > 0, value, 0.0), jnp.nan)
