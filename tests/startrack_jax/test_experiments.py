@@ -29,9 +29,10 @@ def test_experiment_runs_quick(path, tmp_path, capsys):
     config = load_config(path)
     assert payload["provenance"]["experiment"] == config.name
     assert payload["provenance"]["versions"]["jax"]
-    # every thesis value in [expected] got a number from the run
+    # every thesis value in [expected] got a number from the run, but those we state we do
+    # not compute ("not reproduced: <what is missing>", expected.py)
     computed = {r["quantity"] for r in payload["comparison"] if r["ours"] is not None}
-    assert {e.quantity for e in config.expected} <= computed
+    assert {e.quantity for e in config.expected if e.status != "not reproduced"} <= computed
     assert list((tmp_path / config.name).glob("*.png"))
     header = next(line for line in capsys.readouterr().out.splitlines() if "|" in line)
     assert [c.strip() for c in header.split("|")][:3] == ["quantity", "thesis", "ours"]
