@@ -150,7 +150,10 @@ def _with_close_doubles(
     kk = np.concatenate([mask, mask & (u[..., 0] < fraction)], 1)
     ii = np.concatenate([ids, np.full_like(ids, -1)], 1)
     order = np.argsort(np.where(kk, mm, np.inf), axis=1, kind="stable")
-    take = lambda x: np.take_along_axis(x, order.reshape(order.shape + (1,) * (x.ndim - 2)), 1)  # noqa: E731
+
+    def take(x: np.ndarray) -> np.ndarray:  # x re-ordered along the stars axis
+        return np.take_along_axis(x, order.reshape(order.shape + (1,) * (x.ndim - 2)), 1)
+
     ii = np.where(take(kk), take(ii), -1)
     out = ob.Scenes(take(vv), take(mm), take(cc), take(kk))
     return out, dataclasses.replace(truth, ids=ii)
