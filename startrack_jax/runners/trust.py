@@ -60,6 +60,7 @@ class FalseMatchCalibration:
     false_star_rate: mean false stars per scene of the "false stars" set.
     scale_error: relative scale error of the "wrong scale" set.
     threshold: acceptance threshold of the before/after comparison.
+    position_check: identify with ``PyramidConfig.position_check`` (off in the thesis' v03).
     min_events: wrong answers a decade needs to count in the optimism factor.
     chunk: scenes per simulate/identify call (and per checkpoint record).
     checkpoint_dir: folder for the chunk records (resume / extend); "": none.
@@ -74,6 +75,7 @@ class FalseMatchCalibration:
     double_fraction: float = 0.0
     double_sep_arcsec: tuple[float, float] = (30.0, 600.0)
     threshold: float = 1e-3
+    position_check: bool = False
     min_events: int = 10
     chunk: int = 20_000
     checkpoint_dir: str = ""
@@ -241,7 +243,9 @@ def run_false_match_calibration(p: FalseMatchCalibration, seed: int) -> RunResul
 
 
 def _calibrate(p: FalseMatchCalibration, seed: int, records: _Records) -> RunResult:
-    base = dataclasses.replace(PyramidConfig.v03(), mirror_test=True)
+    base = dataclasses.replace(
+        PyramidConfig.v03(), mirror_test=True, position_check=p.position_check
+    )
     setup = thesis_setup("magnitude", base)
     fov = setup.observation.fov_deg
     key = jax.random.PRNGKey(seed)
