@@ -10,7 +10,7 @@ the observed rate over α in a decade with at least ``min_events`` wrong answers
 must not be optimistic by more than 2× (issue 11). Then the Table 5.9 configuration with and
 without acceptance at ``threshold``: success, strict (a wrong star) and gross rates. The
 identifier runs with the Table 5.9 switches plus the mirror test (``mirror_test``: a mirrored
-sky is reported as ``MIRROR_IMAGE``, so it is no answer).
+sky is reported as ``MIRROR_IMAGE``, so it is no answer), and ``position_check`` if asked.
 
 Every scene depends on (seed, scene index) only (the random points too: ``fold_in`` per
 scene), so with ``checkpoint_dir`` each chunk of each scene set is a checksummed record
@@ -57,8 +57,13 @@ DECADES = tuple(10.0**-k for k in range(1, 13))
 class FalseMatchCalibration:
     """Attributes:
     n_scenes: scenes per hostile set. n_points: random points per random-point scene.
-    false_star_rate: mean false stars per scene of the "false stars" set.
-    scale_error: relative scale error of the "wrong scale" set.
+    false_star_rate: mean false stars per scene of the "false stars" set (and of the
+        before/after comparison); more_false_star_rates: further "false stars" sets.
+    scale_error: relative scale error of the "wrong scale" set (1 + scale_error);
+        scale_below: a second such set at 1 − scale_error.
+    double_fraction, double_sep_arcsec: the "close doubles" set (if the fraction is > 0):
+        thesis scenes where each star has, with this probability, a false companion at a
+        separation uniform in the interval [″], 0–2 mag fainter, without a colour.
     threshold: acceptance threshold of the before/after comparison.
     position_check: identify with ``PyramidConfig.position_check`` (off in the thesis' v03).
     min_events: wrong answers a decade needs to count in the optimism factor.
