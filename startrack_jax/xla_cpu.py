@@ -14,8 +14,9 @@ Random numbers. The bits are threefry2x32(key, counter) with jax's counter layou
 ``normal`` is *not* ``jax.random.normal``: it maps the same bits through Wichura's AS241
 (PPND16) inverse normal CDF, so a seeded Monte Carlo depends on it to the bit.
 
-Compaction. ``rank`` (exclusive cumsum of a mask) and ``first_true`` (``nonzero(size=n)``)
-equal jax's to the integer. ``sort_rows`` equals ``jnp.sort(…, axis=1)`` for int64.
+Compaction. ``rank`` (exclusive cumsum of a mask), ``first_true`` (``nonzero(size=n)``) and
+``first_true_long`` (the same for long masks, n past the last) equal jax's to the integer.
+``sort_rows`` equals ``jnp.sort(…, axis=1)`` for int64.
 """
 
 from __future__ import annotations
@@ -246,6 +247,23 @@ def first_true(mask: Bool[ArrayLike, " m"], n: int) -> tuple[Int[Array, " n"], I
         up = r >= low
         r, x, pos = jnp.where(up, r - low, r), jnp.where(up, x >> U64(s), x), pos + up * s
     return jnp.where(valid, 64 * word + pos, 0), jnp.sum(count)
+
+
+def first_true_long(mask: Bool[ArrayLike, " n"], m: int) -> Int[Array, " m"]:
+    """Positions of the first ``m`` True entries in order, n after the last (=
+    ``jnp.nonzero(mask, size=m, fill_value=n)[0]``), for masks of 10⁴–10⁶ entries: an int32
+    count in rows of 1024 (padded), then one scatter. ``first_true``'s word search costs
+    O(m × n / 64) there. Measured (shot noise of a 65 536-pixel chunk, m = n/4): 0.37 ms,
+    ``rank`` + the same scatter 0.67 ms, ``jnp.nonzero`` 2–4x slower."""
+    mask = jnp.asarray(mask)
+    n = mask.shape[0]
+    rows = -(-n // 1024)
+    padded = jnp.pad(mask, (0, 1024 * rows - n)).astype(jnp.int32).reshape(rows, 1024)
+    count = jnp.cumsum(padded, axis=1)
+    before = jnp.cumsum(count[:, -1]) - count[:, -1]
+    slot = jnp.where(mask, (count + before[:, None]).reshape(-1)[:n] - 1, m)
+    index = jnp.arange(n, dtype=jnp.int32)
+    return jnp.full(m, n, jnp.int32).at[slot].set(index, mode="drop", unique_indices=True)
 
 
 # --- sorting short rows -------------------------------------------------------------------------

@@ -256,9 +256,11 @@ def _calibrate(p: FalseMatchCalibration, seed: int, records: _Records) -> RunRes
     key = jax.random.PRNGKey(seed)
     points_key = jax.random.fold_in(key, 0x504F494E)  # "POIN": apart from the simulator's
     doubles_key = jax.random.fold_in(key, 0x44424C45)  # "DBLE"
-    noisy = dataclasses.replace(
-        setup.observation, false_stars=ob.FalseStars(rate=p.false_star_rate)
-    )
+
+    def with_false_stars(rate):
+        return dataclasses.replace(setup.observation, false_stars=ob.FalseStars(rate=rate))
+
+    noisy = with_false_stars(p.false_star_rate)
 
     def simulated(obs, start, n):
         return ob.simulate(setup.index, obs, key, n, start=start)
@@ -269,10 +271,6 @@ def _calibrate(p: FalseMatchCalibration, seed: int, records: _Records) -> RunRes
             return _rescaled(scenes, factor), truth
 
         return make
-
-    def with_false_stars(rate):
-        obs = dataclasses.replace(setup.observation, false_stars=ob.FalseStars(rate=rate))
-        return lambda s, n: simulated(obs, s, n)
 
     def doubled(start, n):
         scenes, truth = simulated(setup.observation, start, n)
@@ -289,7 +287,9 @@ def _calibrate(p: FalseMatchCalibration, seed: int, records: _Records) -> RunRes
     if p.scale_below:  # the sets added after the first five
         sets[f"scale {1 - p.scale_error:g}"] = rescaled(1 - p.scale_error)
     for rate in p.more_false_star_rates:
-        sets[f"false stars {rate:g}"] = with_false_stars(rate)
+        sets[f"false stars {rate:g}"] = lambda s, n, obs=with_false_stars(rate): simulated(
+            obs, s, n
+        )
     if p.double_fraction > 0:
         sets["close doubles"] = doubled
     chunks = [(s, min(s + p.chunk, p.n_scenes)) for s in range(0, p.n_scenes, p.chunk)]

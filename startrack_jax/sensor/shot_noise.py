@@ -27,7 +27,9 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, ArrayLike, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float
+
+from ..xla_cpu import first_true_long
 
 PTRS_MIN_LAMBDA = 10.0  # PTRS's domain (Hörmann 1993: λ ≥ 10)
 _HALF_LOG_2PI = 0.5 * float(np.log(2 * np.pi))
@@ -115,21 +117,6 @@ def _draw_loops(key: jax.Array, lam: Array, value: Array, todo: Array) -> Array:
     return jnp.where(small, k, value)
 
 
-def _first_true(mask: Bool[Array, " n"], m: int) -> Int[Array, " m"]:
-    """Indices of the first ``m`` True elements of ``mask``, in order, padded with n
-    (``jnp.nonzero(mask, size=m, fill_value=n)``), by an int32 cumulative count in rows of
-    1024 (XLA-CPU runs jnp.nonzero's one long cumsum 2–4x slower)."""
-    n = mask.shape[0]
-    rows = -(-n // 1024)
-    padded = jnp.pad(mask, (0, 1024 * rows - n)).astype(jnp.int32).reshape(rows, 1024)
-    count = jnp.cumsum(padded, axis=1)
-    before = jnp.cumsum(count[:, -1]) - count[:, -1]
-    rank = (count + before[:, None]).reshape(-1)[:n] - 1
-    slot = jnp.where(mask, rank, m)
-    index = jnp.arange(n, dtype=jnp.int32)
-    return jnp.full(m, n, jnp.int32).at[slot].set(index, mode="drop", unique_indices=True)
-
-
 def _poisson_flat(key: jax.Array, lam: Float[Array, " n"]) -> Float[Array, " n"]:
     n = lam.shape[0]
     if n < _MIN_BUFFER:
@@ -139,10 +126,10 @@ def _poisson_flat(key: jax.Array, lam: Float[Array, " n"]) -> Float[Array, " n"]
     rejected = ~ok & (lam >= PTRS_MIN_LAMBDA)
     # PTRS rejects 25 % at λ = 10, 12 % at 10³: a quarter (powers of two, measured fastest:
     # 3/8 and 1/2 cost 1.4x) — what overflows is drawn in place
-    idx = _first_true(rejected, n // 4)
+    idx = first_true_long(rejected, n // 4)
     redrawn = _poisson_flat(k_buffer, lam.at[idx].get(mode="fill", fill_value=0.0))
     # NaN marks a pixel still to draw: a reject the buffer had no room for, or λ in (0, 10)
-    value = jnp.where(ok | (lam <= 0), jnp.where(lam > 0, value, 0.0), jnp.nan)
+    value = jnp.where(ok, value, jnp.where(lam <= 0, 0.0, jnp.nan))
     value = value.at[idx].set(redrawn, mode="drop", indices_are_sorted=True, unique_indices=True)
     return _draw_in_place(k_rest, lam, value, jnp.isnan(value))
 

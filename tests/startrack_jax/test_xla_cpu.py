@@ -118,6 +118,14 @@ def test_rank_and_first_true_are_cumsum_and_nonzero(n):
             assert int(count) == int(mask.sum())
 
 
+@pytest.mark.parametrize("n", [4096, 5000])  # a whole number of rows of 1024, and not
+def test_first_true_long_is_nonzero(n):
+    mask = jnp.asarray(np.random.default_rng(n).random(n) < 0.05)  # ≈ 200-250 True
+    for m in (1, 40, 400):
+        expected = jnp.nonzero(mask, size=m, fill_value=n)[0]
+        np.testing.assert_array_equal(xc.first_true_long(mask, m), expected)
+
+
 @pytest.mark.parametrize("shape", [(1, 1), (3, 5), (40, 64), (7, 72), (2, 129)])
 def test_sort_rows_is_jnp_sort(shape):
     rng = np.random.default_rng(shape[1])

@@ -71,13 +71,6 @@ def test_in_place_draw_alone_follows_the_law_and_leaves_the_rest():
     assert chi2_p_value(x[50_000::2], 300.0) > P_FAIL
 
 
-@pytest.mark.parametrize("m", [1, 40, 400])
-def test_first_true_equals_nonzero(m):
-    mask = jnp.asarray(np.random.default_rng(m).random(4096) < 0.05)  # ≈ 205 True
-    expected = jnp.nonzero(mask, size=m, fill_value=4096)[0]
-    assert np.array_equal(shot_noise._first_true(mask, m), expected)
-
-
 def test_log_factorial_matches_the_c_library():
     # the series' truncation (6e-14 at k = 0) plus float64 rounding of values up to 1e7
     k = np.concatenate([np.arange(0, 60), np.geomspace(60, 2e6, 200).round()])
