@@ -3,7 +3,9 @@ exactly by the caller.
 
 ``chunk_results`` yields ``((start, stop), (counts, histogram, seconds))`` for each chunk as it
 finishes: in order in this process when no client is given, or as tasks of a
-``dask.distributed.Client`` (the setup scattered to every worker once) in completion order.
+``dask.distributed.Client`` (the setup scattered to every worker once) in completion order;
+``task_results`` does the same for any function of (setup, *job) (the false-match
+calibration's chunk records).
 ``run_monte_carlo`` writes each finished chunk's checkpoint at once (in the calling process,
 which holds the folder's lock) and sums the integer tallies in plan order, so the totals of a
 seeded run are bit-for-bit those of one process whatever the number of workers: a chunk's
@@ -26,7 +28,31 @@ from .cores import pin_to_one_core
 from .errors import UsageError
 
 
-def _timed(run: Callable, setup: Any, key: Any, start: int, stop: int):
+def task_results(
+    fn: Callable, setup: Any, jobs: Sequence[tuple], client: Any = None
+) -> Iterator[tuple[tuple, Any]]:
+    """``(job, fn(setup, *job))`` for every job: in order in this process when no client is
+    given, or as tasks of ``client`` (``setup`` scattered to every worker once) in completion
+    order. The caller writes its records and merges its tallies (module docstring)."""
+    if client is None:
+        for job in jobs:
+            yield job, fn(setup, *job)
+        return
+    from distributed import as_completed
+
+    if not jobs:
+        return
+    remote = client.scatter(setup, broadcast=True)
+    futures = {client.submit(fn, remote, *job, pure=False): job for job in jobs}
+    try:
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+    finally:
+        for future in futures:
+            future.cancel()
+
+
+def _timed(setup: Any, run: Callable, key: Any, start: int, stop: int):
     t0 = time.perf_counter()
     counts, hist = run(setup, key, start, stop)
     return counts, hist, time.perf_counter() - t0
@@ -36,22 +62,9 @@ def chunk_results(
     run: Callable, setup: Any, key: Any, ranges: Sequence[tuple[int, int]], client: Any = None
 ) -> Iterator[tuple[tuple[int, int], tuple]]:
     """Run ``run(setup, key, start, stop)`` for every range (module docstring)."""
-    if client is None:
-        for start, stop in ranges:
-            yield (start, stop), _timed(run, setup, key, start, stop)
-        return
-    from distributed import as_completed
-
-    if not ranges:
-        return
-    remote = client.scatter(setup, broadcast=True)
-    futures = {client.submit(_timed, run, remote, key, s, e, pure=False): (s, e) for s, e in ranges}
-    try:
-        for future in as_completed(futures):
-            yield futures[future], future.result()
-    finally:
-        for future in futures:
-            future.cancel()
+    jobs = [(run, key, s, e) for s, e in ranges]
+    for (_, _, s, e), result in task_results(_timed, setup, jobs, client):
+        yield (s, e), result
 
 
 @contextlib.contextmanager
@@ -84,4 +97,4 @@ def client_for(scheduler: str | None = None, workers: int | None = None):
         yield client
 
 
-__all__ = ["chunk_results", "client_for"]
+__all__ = ["chunk_results", "client_for", "task_results"]

@@ -7,7 +7,9 @@ ones are known from the truth (gross: attitude error > 1°; thesis scenes with f
 scale error), the runner counts the wrong answers with P ≤ α for every decade α and compares
 the observed rate (per scene, with its Clopper–Pearson 95 % interval) with α. "Optimism" is
 the observed rate over α in a decade with at least ``min_events`` wrong answers; the model
-must not be optimistic by more than 2× (issue 11). Then the Table 5.9 configuration with and
+must not be optimistic by more than 2× (issue 11), in each set and in all sets pooled (a
+mixture of sets keeps the promise if each set does, and events too rare in any one set to
+reach ``min_events`` count there). "Hostile scenes" are all but the thesis scenes. Then the Table 5.9 configuration with and
 without acceptance at ``threshold``: success, strict (a wrong star) and gross rates. The
 identifier runs with the Table 5.9 switches plus the mirror test (``mirror_test``: a mirrored
 sky is reported as ``MIRROR_IMAGE``, so it is no answer), and ``position_check`` if asked.
@@ -16,6 +18,8 @@ Every scene depends on (seed, scene index) only (the random points too: ``fold_i
 scene), so with ``checkpoint_dir`` each chunk of each scene set is a checksummed record
 (``checkpoints.record_payload``) written as it is finished: an interrupted run loses only the
 chunk in progress, and a later run with a larger ``n_scenes`` reuses every chunk on disk.
+With a Dask client the missing records run as its tasks (``montecarlo_dask.task_results``)
+and this process writes each as it arrives: the same records, whatever ran them.
 """
 
 from __future__ import annotations
@@ -46,11 +50,14 @@ from startrack_jax.checkpoints import (
     source_fingerprint,
     write_chunk,
 )
+from startrack_jax.montecarlo_dask import client_for, task_results
 from startrack_jax.presets import thesis_setup
 from startrack_jax.results import RunResult
 from startrack_jax.starid import PyramidConfig, Status, identify
 
 DECADES = tuple(10.0**-k for k in range(1, 13))
+THESIS_SCENES = "thesis scenes"  # the one set with a sky and no hostility: not counted hostile
+POOLED = "all sets pooled"
 
 
 @dataclass(frozen=True)
@@ -69,6 +76,9 @@ class FalseMatchCalibration:
     min_events: wrong answers a decade needs to count in the optimism factor.
     chunk: scenes per simulate/identify call (and per checkpoint record).
     checkpoint_dir: folder for the chunk records (resume / extend); "": none.
+    scheduler, workers: the chunk records as Dask tasks on that scheduler or on a local
+        cluster of that many workers (``startrack run --scheduler/--workers``, not in
+        configs); the records and totals are the same wherever they ran.
     """
 
     n_scenes: int = 2_000_000
@@ -84,6 +94,8 @@ class FalseMatchCalibration:
     min_events: int = 10
     chunk: int = 20_000
     checkpoint_dir: str = ""
+    scheduler: str = ""
+    workers: int = 0
 
 
 def _random_points(key: jax.Array, start: int, n: int, k: int, fov_deg: float) -> ob.Scenes:
@@ -190,7 +202,8 @@ class _Records:
 
     def __init__(self, p: FalseMatchCalibration, seed: int, stack: contextlib.ExitStack):
         h = hashlib.sha256()  # n_scenes left out: a longer run extends a shorter one's records
-        h.update(repr(dataclasses.replace(p, n_scenes=0, checkpoint_dir="")).encode())
+        where = dict(n_scenes=0, checkpoint_dir="", scheduler="", workers=0)
+        h.update(repr(dataclasses.replace(p, **where)).encode())
         h.update(f"seed {int(seed)}\n".encode())
         h.update(source_fingerprint((__name__,)).encode())  # records of other code never mix
         self.fingerprint = h.hexdigest()
@@ -201,15 +214,32 @@ class _Records:
             info = dict(label="false-match calibration", seed=int(seed), params=repr(p))
             open_folder(self.folder, self.fingerprint, info)
 
-    def get(self, name: str, compute: Callable[[], Any], check: Callable[[Any], str | None]):
+    def _path(self, job: tuple) -> Path | None:
         if self.folder is None:
-            return compute()
-        path = self.folder / f"{re.sub(r'[^a-z0-9]+', '-', name.lower())}.json"
-        if path.exists():
-            return load_record(path, self.fingerprint, name, check)
-        data = compute()
-        write_chunk(path, record_payload(self.fingerprint, name, data))
+            return None
+        return self.folder / f"{re.sub(r'[^a-z0-9]+', '-', _record_name(job).lower())}.json"
+
+    def read(self, jobs: list[tuple], check_for: Callable[[tuple], Callable]) -> dict:
+        """job → data of every job whose record is on disk (each checked; a bad one raises
+        ``CheckpointError`` naming its file)."""
+        out = {}
+        for job in jobs:
+            path = self._path(job)
+            if path is not None and path.exists():
+                out[job] = load_record(path, self.fingerprint, _record_name(job), check_for(job))
+        return out
+
+    def write(self, job: tuple, data: Any) -> Any:
+        """Writes job's record at once (atomically) if there is a folder; returns ``data``."""
+        path = self._path(job)
+        if path is not None:
+            write_chunk(path, record_payload(self.fingerprint, _record_name(job), data))
         return data
+
+
+def _record_name(job: tuple) -> str:
+    _, name, start, stop = job
+    return f"{name} {start:010d} {stop:010d}"
 
 
 def _wrong_p_check(n: int) -> Callable[[Any], str | None]:
@@ -242,25 +272,32 @@ def _counts_check(n: int) -> Callable[[Any], str | None]:
     return check
 
 
-def run_false_match_calibration(p: FalseMatchCalibration, seed: int) -> RunResult:
+def run_false_match_calibration(
+    p: FalseMatchCalibration, seed: int, client: Any = None
+) -> RunResult:
+    """The calibration (module docstring); the chunk records run as tasks of ``client`` if
+    given, else of the cluster ``p.scheduler``/``p.workers`` name, else in this process."""
     with contextlib.ExitStack() as stack:
-        return _calibrate(p, seed, _Records(p, seed, stack))
+        records = _Records(p, seed, stack)
+        if client is None:
+            client = stack.enter_context(client_for(p.scheduler or None, p.workers or None))
+        return _calibrate(p, seed, records, client)
 
 
-def _calibrate(p: FalseMatchCalibration, seed: int, records: _Records) -> RunResult:
-    base = dataclasses.replace(
+def _base(p: FalseMatchCalibration) -> PyramidConfig:
+    """The identifier: the Table 5.9 switches (v03), the mirror test, the position check if
+    asked; no acceptance."""
+    return dataclasses.replace(
         PyramidConfig.v03(), mirror_test=True, position_check=p.position_check
     )
-    setup = thesis_setup("magnitude", base)
+
+
+def _scene_sets(setup, p: FalseMatchCalibration, seed: int) -> dict[str, Callable]:
+    """Scene set name → make(start, n) → (scenes, truth or None where there is no sky)."""
     fov = setup.observation.fov_deg
     key = jax.random.PRNGKey(seed)
     points_key = jax.random.fold_in(key, 0x504F494E)  # "POIN": apart from the simulator's
     doubles_key = jax.random.fold_in(key, 0x44424C45)  # "DBLE"
-
-    def with_false_stars(rate):
-        return dataclasses.replace(setup.observation, false_stars=ob.FalseStars(rate=rate))
-
-    noisy = with_false_stars(p.false_star_rate)
 
     def simulated(obs, start, n):
         return ob.simulate(setup.index, obs, key, n, start=start)
@@ -277,83 +314,119 @@ def _calibrate(p: FalseMatchCalibration, seed: int, records: _Records) -> RunRes
         sep = np.radians(np.asarray(p.double_sep_arcsec) / 3600)
         return _with_close_doubles(doubles_key, start, scenes, truth, p.double_fraction, sep)
 
+    def false_stars(rate):
+        return lambda s, n: simulated(_with_false_stars(setup, rate), s, n)
+
     sets = {
         "random points": lambda s, n: (_random_points(points_key, s, n, p.n_points, fov), None),
         "mirrored sky": lambda s, n: (_mirrored(simulated(setup.observation, s, n)[0]), None),
         f"scale {1 + p.scale_error:g}": rescaled(1 + p.scale_error),
-        f"false stars {p.false_star_rate:g}": lambda s, n: simulated(noisy, s, n),
-        "thesis scenes": lambda s, n: simulated(setup.observation, s, n),
+        f"false stars {p.false_star_rate:g}": false_stars(p.false_star_rate),
+        THESIS_SCENES: lambda s, n: simulated(setup.observation, s, n),
     }
     if p.scale_below:  # the sets added after the first five
         sets[f"scale {1 - p.scale_error:g}"] = rescaled(1 - p.scale_error)
     for rate in p.more_false_star_rates:
-        sets[f"false stars {rate:g}"] = lambda s, n, obs=with_false_stars(rate): simulated(
-            obs, s, n
-        )
+        sets[f"false stars {rate:g}"] = false_stars(rate)
     if p.double_fraction > 0:
         sets["close doubles"] = doubled
-    chunks = [(s, min(s + p.chunk, p.n_scenes)) for s in range(0, p.n_scenes, p.chunk)]
+    return sets
 
-    def wrong_p(make, start, stop):
-        scenes, truth = make(start, stop - start)
-        prob, gross, _, _ = _chunk_outcomes(setup, base, scenes, truth)
+
+def _with_false_stars(setup, rate: float) -> ob.ObservationConfig:
+    return dataclasses.replace(setup.observation, false_stars=ob.FalseStars(rate=rate))
+
+
+def _comparisons(setup, p: FalseMatchCalibration) -> dict[str, tuple[Any, PyramidConfig]]:
+    """Before/after tag → (observation config, identifier config)."""
+    out = {}
+    for label, obs in (
+        ("Table 5.9", setup.observation),
+        ("with false stars", _with_false_stars(setup, p.false_star_rate)),
+    ):
+        for accept in (None, p.threshold):
+            tag = f"{label}, {'no acceptance' if accept is None else f'P < {accept:g}'}"
+            out[tag] = obs, dataclasses.replace(_base(p), max_false_match=accept)
+    return out
+
+
+def _record(
+    setup, p: FalseMatchCalibration, seed: int, kind: str, name: str, start: int, stop: int
+):
+    """One chunk record's data (a Dask task or a call here): ``kind`` "wrong_p" gives the P of
+    every wrong answer of scene set ``name``; "counts" gives [scenes, success, strict, gross]
+    of comparison ``name``."""
+    if kind == "wrong_p":
+        scenes, truth = _scene_sets(setup, p, seed)[name](start, stop - start)
+        prob, gross, _, _ = _chunk_outcomes(setup, _base(p), scenes, truth)
         return dict(scenes=stop - start, wrong_p=[float(x) for x in prob[gross]])
+    obs, cfg = _comparisons(setup, p)[name]
+    key = jax.random.PRNGKey(seed)
+    scenes, truth = ob.simulate(setup.index, obs, key, stop - start, start=start)
+    _, gross, strict, ok = _chunk_outcomes(setup, cfg, scenes, truth)
+    return [stop - start, *(int(np.sum(x)) for x in (ok & ~gross, strict, gross))]
+
+
+def _calibrate(p: FalseMatchCalibration, seed: int, records: _Records, client: Any) -> RunResult:
+    setup = thesis_setup("magnitude", _base(p))
+    chunks = [(s, min(s + p.chunk, p.n_scenes)) for s in range(0, p.n_scenes, p.chunk)]
+    names = list(_scene_sets(setup, p, seed))
+    jobs = [("wrong_p", name, s, e) for name in names for s, e in chunks]
+    jobs += [("counts", tag, s, e) for tag in _comparisons(setup, p) for s, e in chunks]
+    checks = {"wrong_p": _wrong_p_check, "counts": _counts_check}
+    data = records.read(jobs, lambda job: checks[job[0]](job[3] - job[2]))
+    todo = [(p, seed, *job) for job in jobs if job not in data]
+    for (_, _, *job), got in task_results(_record, setup, todo, client):
+        data[tuple(job)] = records.write(tuple(job), got)
 
     rows, q, curves = [], {}, {}
     worst = 0.0
-    for name, make in sets.items():
-        parts = [
-            records.get(
-                f"{name} {s:010d} {e:010d}",
-                lambda make=make, s=s, e=e: wrong_p(make, s, e),
-                _wrong_p_check(e - s),
-            )
-            for s, e in chunks
-        ]
+    for name in names:
+        parts = [data[("wrong_p", name, s, e)] for s, e in chunks]
         wp = np.array([x for part in parts for x in part["wrong_p"]], np.float64)
         n_total = sum(part["scenes"] for part in parts)
         counts = np.array([np.sum(wp <= a) for a in DECADES])
         curves[name] = (counts, n_total)
-        for a, c in zip(DECADES, counts):
-            hi = stats.beta.ppf(0.975, c + 1, n_total - c) if c < n_total else 1.0
-            lo = stats.beta.ppf(0.025, c, n_total - c + 1) if c > 0 else 0.0
-            rows.append(
-                dict(
-                    set=name,
-                    alpha=a,
-                    wrong_with_p_le_alpha=int(c),
-                    scenes=n_total,
-                    rate=c / n_total,
-                    rate_lo95=lo,
-                    rate_hi95=hi,
-                )
-            )
-            if c >= p.min_events:
-                worst = max(worst, c / n_total / a)
+        rows += _decade_rows(name, counts, n_total)
+        worst = max(worst, _optimism(counts, n_total, p.min_events))
         q[f"wrong answers with P <= {p.threshold:g}, {name}"] = float(np.sum(wp <= p.threshold))
+    pooled = sum(c for c, _ in curves.values()), sum(n for _, n in curves.values())
+    rows += _decade_rows(POOLED, *pooled)
     q["largest optimism factor (decades with enough events)"] = worst
-    q["hostile scenes"] = float(sum(n for _, n in curves.values()))
-
-    def counts(obs, cfg, start, stop):
-        scenes, truth = simulated(obs, start, stop - start)
-        _, gross, strict, ok = _chunk_outcomes(setup, cfg, scenes, truth)
-        return [stop - start, *(int(np.sum(x)) for x in (ok & ~gross, strict, gross))]
-
-    for label, obs in (("Table 5.9", setup.observation), ("with false stars", noisy)):
-        for accept in (None, p.threshold):
-            cfg = dataclasses.replace(base, max_false_match=accept)
-            tag = f"{label}, {'no acceptance' if accept is None else f'P < {accept:g}'}"
-            tot = np.zeros(4)
-            for s, e in chunks:
-                tot += records.get(
-                    f"{tag} {s:010d} {e:010d}",
-                    lambda obs=obs, cfg=cfg, s=s, e=e: counts(obs, cfg, s, e),
-                    _counts_check(e - s),
-                )
-            q[f"success rate, {tag}"] = tot[1] / tot[0]
-            q[f"strict misidentification rate, {tag}"] = tot[2] / tot[0]
-            q[f"gross misidentifications, {tag}"] = float(tot[3])
+    q["largest optimism factor, all sets pooled"] = _optimism(*pooled, p.min_events)
+    q["hostile scenes"] = float(sum(n for k, (_, n) in curves.items() if k != THESIS_SCENES))
+    for tag in _comparisons(setup, p):
+        tot = np.sum([data[("counts", tag, s, e)] for s, e in chunks], axis=0)
+        q[f"success rate, {tag}"] = tot[1] / tot[0]
+        q[f"strict misidentification rate, {tag}"] = tot[2] / tot[0]
+        q[f"gross misidentifications, {tag}"] = float(tot[3])
+    curves[POOLED] = pooled
     return RunResult(q, {"reliability": rows}, {"reliability": _figure(curves, p.n_scenes)})
+
+
+def _decade_rows(name: str, counts: np.ndarray, n_total: int) -> list[dict[str, Any]]:
+    """One row per decade α: wrong answers with P ≤ α, per scene, Clopper–Pearson 95 %."""
+    rows = []
+    for a, c in zip(DECADES, counts):
+        hi = stats.beta.ppf(0.975, c + 1, n_total - c) if c < n_total else 1.0
+        lo = stats.beta.ppf(0.025, c, n_total - c + 1) if c > 0 else 0.0
+        rows.append(
+            dict(
+                set=name,
+                alpha=a,
+                wrong_with_p_le_alpha=int(c),
+                scenes=n_total,
+                rate=c / n_total,
+                rate_lo95=lo,
+                rate_hi95=hi,
+            )
+        )
+    return rows
+
+
+def _optimism(counts: np.ndarray, n_total: int, min_events: int) -> float:
+    """The largest observed rate / α over the decades with at least ``min_events`` events."""
+    return max((c / n_total / a for a, c in zip(DECADES, counts) if c >= min_events), default=0.0)
 
 
 def _figure(curves: dict[str, tuple[np.ndarray, int]], n_scenes: int):

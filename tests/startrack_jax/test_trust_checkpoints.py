@@ -76,3 +76,31 @@ def test_random_points_depend_on_the_scene_index_only():
     np.testing.assert_array_equal(np.asarray(whole.vectors)[4:], np.asarray(tail.vectors))
     np.testing.assert_array_equal(np.asarray(whole.magnitudes)[4:], np.asarray(tail.magnitudes))
     assert np.all(np.diff(np.asarray(whole.magnitudes), axis=1) >= 0)
+
+
+def test_dask_tasks_give_the_same_records_and_totals(plain, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    params, expected = plain
+    folder = tmp_path / "checkpoints"
+    cfg = dataclasses.replace(params, checkpoint_dir=str(folder))
+    with (  # in-process workers: the Dask path (scatter, tasks, completion order) and the
+        # compilations of the plain run reused
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        got = trust.run_false_match_calibration(cfg, 3, client=client).quantities
+    assert got == expected
+    assert len(list(folder.glob("*.json"))) == 2 * SETS + 1
+    assert trust.run_false_match_calibration(cfg, 3).quantities == expected  # read back
+
+
+def test_pooled_optimism_counts_events_too_rare_for_any_one_set():
+    # two sets of 1e6 scenes, 6 wrong answers each with P <= 1e-12: below min_events = 10 in
+    # each set, 12 pooled, a rate 6e6 times the promise
+    counts = np.zeros(len(trust.DECADES), int)
+    counts[:] = 6
+    assert trust._optimism(counts, 10**6, 10) == 0.0
+    pooled = trust._optimism(2 * counts, 2 * 10**6, 10)
+    assert pooled == pytest.approx(12 / 2e6 / trust.DECADES[-1])
