@@ -9,10 +9,11 @@ the observed rate (per scene, with its Clopper–Pearson 95 % interval) with α.
 the observed rate over α in a decade with at least ``min_events`` wrong answers; the model
 must not be optimistic by more than 2× (issue 11), in each set and in all sets pooled (a
 mixture of sets keeps the promise if each set does, and events too rare in any one set to
-reach ``min_events`` count there). "Hostile scenes" are all but the thesis scenes. Then the Table 5.9 configuration with and
-without acceptance at ``threshold``: success, strict (a wrong star) and gross rates. The
-identifier runs with the Table 5.9 switches plus the mirror test (``mirror_test``: a mirrored
-sky is reported as ``MIRROR_IMAGE``, so it is no answer), and ``position_check`` if asked.
+reach ``min_events`` count there). "Hostile scenes" are all but the thesis scenes. Then the
+Table 5.9 configuration with and without acceptance at ``threshold``: success, strict (a wrong
+star) and gross rates. The identifier runs with the Table 5.9 switches plus the mirror test
+(``mirror_test``: a mirrored sky is reported as ``MIRROR_IMAGE``, so it is no answer), and
+``position_check`` if asked.
 
 Every scene depends on (seed, scene index) only (the random points too: ``fold_in`` per
 scene), so with ``checkpoint_dir`` each chunk of each scene set is a checksummed record

@@ -164,6 +164,49 @@ def _identify_scene(
     return ids, status, t, att, kernel, jnp.where(identified, prob, 1.0)
 
 
+def _retried(status):
+    """Whether the mirror test identifies a scene of this first-pass status again."""
+    return (
+        (status != Status.IDENTIFIED)
+        & (status != Status.TOO_FEW_STARS)
+        & (status != Status.OVERFLOW)
+    )
+
+
+def _mirror_tested_scene(
+    db: DeviceDatabase, config: PyramidConfig, tol: Tolerances, chunk: int, v, m, c, mask
+):
+    """``_identify_scene`` with the mirror test (reference module docstring): a scene that
+    fails (``_retried``) is identified again with x negated, and if its mirror image
+    identifies it is ``MIRROR_IMAGE`` (the mirror's P; kernels tried: both passes'; ids,
+    attitude and kernel of the failed first pass). The two passes are a loop of one or two
+    steps over one copy of the scene's program; under vmap a scene that needs no second pass
+    runs it empty (its mask cleared), so the loop costs what its failed scenes cost."""
+    flip = jnp.array([-1.0, 1.0, 1.0], v.dtype)
+    shapes = jax.eval_shape(lambda *x: _identify_scene(db, config, tol, chunk, *x), v, m, c, mask)
+    blank = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
+
+    def body(st):
+        p, first, _ = st
+        again = p == 1
+        keep = mask & ~(again & ~_retried(first[1]))
+        out = _identify_scene(db, config, tol, chunk, jnp.where(again, v * flip, v), m, c, keep)
+        first = jax.tree.map(lambda a, b: jnp.where(again, a, b), first, out)
+        return p + 1, first, out
+
+    def cond(st):
+        p, first, _ = st
+        return (p == 0) | ((p == 1) & _retried(first[1]))
+
+    p, first, flipped = lax.while_loop(cond, body, (jnp.zeros((), jnp.int32), blank, blank))
+    ids, status, t, att, kernel, prob = first
+    retried = p == 2
+    mirror = retried & (flipped[1] == Status.IDENTIFIED)
+    status = jnp.where(mirror, Status.MIRROR_IMAGE, status).astype(jnp.int32)
+    t = t + jnp.where(retried, flipped[2], 0)
+    return ids, status, t, att, kernel, jnp.where(mirror, flipped[5], prob)
+
+
 class Identification(eqx.Module):
     """``identify`` output for B scenes of n entries.
 
@@ -204,6 +247,8 @@ def _identify_batch(
     vectorise: bool = False,
 ):
     def one(*x):
+        if config.mirror_test:
+            return _mirror_tested_scene(db, config, tol, chunk, *x)
         return _identify_scene(db, config, tol, chunk, *x)
 
     out = jax.vmap(one)(v, m, c, mask) if vectorise else lax.map(lambda x: one(*x), (v, m, c, mask))
@@ -307,8 +352,6 @@ def identify(
         v, m, c, mask = (padded_rows(x, size) for x in (v, m, c, mask))
     common = (db, config.switches(), tol, int(chunk))
     out = _in_blocks(common, v, m, c, mask, bool(vectorise))
-    if config.mirror_test:
-        out = _mirror_pass(out, common, v, m, c, mask, bool(vectorise))
     return out if size == b else _first_rows(out, b)
 
 
@@ -324,23 +367,6 @@ def _in_blocks(common: tuple, v, m, c, mask, vectorise: bool) -> Identification:
         for i in range(0, size, _GRANULE)
     ]
     return jax.tree.map(lambda *p: jnp.concatenate(p), *parts)
-
-
-def _mirror_pass(out: Identification, common: tuple, v, m, c, mask, vectorise: bool):
-    """The mirror test (reference module docstring): the failed scenes again with x negated;
-    the others go in empty (their mask cleared) and keep the batch's shape, so the same
-    compiled program serves; an empty scene still costs its loop step (≈ 28 µs on CPU)."""
-    status = np.asarray(out.status)  # waits for the batch: whether to retry depends on it
-    failed = (
-        (status != Status.IDENTIFIED)
-        & (status != Status.TOO_FEW_STARS)
-        & (status != Status.OVERFLOW)
-    )
-    if not failed.any():
-        return out  # nothing to retry: the merge below would return ``out`` unchanged
-    v_mirrored, mask_failed = _mirror_inputs(failed, v, mask)
-    flipped = _in_blocks(common, v_mirrored, m, c, mask_failed, vectorise)
-    return _with_mirror_outcomes(out, flipped, failed)
 
 
 def padded_rows(x, size: int):
@@ -360,26 +386,6 @@ def typed_array(x, dtype):
     if isinstance(x, jax.Array):
         return x if x.dtype == dtype else x.astype(dtype)
     return np.asarray(x, dtype)
-
-
-@jax.jit
-def _mirror_inputs(failed, v, mask):
-    """(x-negated vectors, mask of the ``failed`` scenes only)."""
-    return v * jnp.array([-1.0, 1.0, 1.0]), mask & failed[:, None]
-
-
-@jax.jit
-def _with_mirror_outcomes(out: Identification, flipped: Identification, failed) -> Identification:
-    """``out`` with the failed scenes whose mirror image identifies marked MIRROR_IMAGE."""
-    mirror = failed & (flipped.status == Status.IDENTIFIED)
-    return Identification(
-        out.ids,
-        jnp.where(mirror, Status.MIRROR_IMAGE, out.status).astype(jnp.int32),
-        out.n_kernels + jnp.where(failed, flipped.n_kernels, 0),
-        out.attitudes,
-        out.kernels,
-        jnp.where(mirror, flipped.false_match, out.false_match),
-    )
 
 
 def as_numpy(result: Identification) -> dict[str, np.ndarray]:
