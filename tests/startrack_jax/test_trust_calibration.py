@@ -1,10 +1,10 @@
 """The false-match probability is not optimistic on 1e5 hostile scenes (issue 11's quick-mode
-calibration): on thesis scenes with 10 and with 20 false stars per scene (where the calibration
-without the position check found gross answers with P ≤ 1e-12), the wrong answers (attitude
-error > 1°) with P ≤ α stay, in every decade α, within the binomial bound of N α. The bound is
-the 1 − 1e-4 quantile per decade and set (24 checks: a P that keeps its promise fails one with
-probability ≤ 0.24 %); the identifier is the calibration's (v03, the mirror test, the position
-check; ``runners.trust``)."""
+calibration): on thesis scenes with 2 and with 20 false stars per scene (the issue's range;
+there the calibration without the position check found gross answers with P ≤ 1e-12), the
+wrong answers (attitude error > 1°) with P ≤ α stay, in every decade α, within the binomial
+bound of N α. The bound is the 1 − 1e-4 quantile per decade and set (24 checks: a P that
+keeps its promise fails one with probability ≤ 0.24 %); the identifier is the calibration's
+(v03, the mirror test, the position check; ``runners.trust``)."""
 
 from __future__ import annotations
 
@@ -20,13 +20,14 @@ N = 50_000  # scenes per set: 1e5 in all
 
 @pytest.fixture(scope="module")
 def calibration():
-    params = trust.FalseMatchCalibration(position_check=True, more_false_star_rates=(20.0,))
+    params = trust.FalseMatchCalibration(position_check=True, more_false_star_rates=(2.0, 20.0))
     base = trust._base(params)
     setup = thesis_setup("magnitude", base)
     return setup, base, trust._scene_sets(setup, params, 5)
 
 
-@pytest.mark.parametrize("name", ["false stars 10", "false stars 20"])
+@pytest.mark.spread
+@pytest.mark.parametrize("name", ["false stars 2", "false stars 20"])
 def test_wrong_answers_with_p_below_alpha_stay_within_the_binomial_bound(calibration, name):
     setup, base, sets = calibration
     scenes, truth = sets[name](0, N)
