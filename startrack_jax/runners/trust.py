@@ -411,17 +411,8 @@ def _decade_rows(name: str, counts: np.ndarray, n_total: int) -> list[dict[str, 
     for a, c in zip(DECADES, counts):
         hi = stats.beta.ppf(0.975, c + 1, n_total - c) if c < n_total else 1.0
         lo = stats.beta.ppf(0.025, c, n_total - c + 1) if c > 0 else 0.0
-        rows.append(
-            dict(
-                set=name,
-                alpha=a,
-                wrong_with_p_le_alpha=int(c),
-                scenes=n_total,
-                rate=c / n_total,
-                rate_lo95=lo,
-                rate_hi95=hi,
-            )
-        )
+        row = dict(set=name, alpha=a, wrong_with_p_le_alpha=int(c), scenes=n_total)
+        rows.append(row | dict(rate=c / n_total, rate_lo95=lo, rate_hi95=hi))
     return rows
 
 
