@@ -239,8 +239,7 @@ class _Records:
 
 
 def _record_name(job: tuple) -> str:
-    _, name, start, stop = job
-    return f"{name} {start:010d} {stop:010d}"
+    return f"{job[1]} {job[2]:010d} {job[3]:010d}"  # job: (kind, set or comparison, start, stop)
 
 
 def _wrong_p_check(n: int) -> Callable[[Any], str | None]:
@@ -301,7 +300,7 @@ def _scene_sets(setup, p: FalseMatchCalibration, seed: int) -> dict[str, Callabl
     doubles_key = jax.random.fold_in(key, 0x44424C45)  # "DBLE"
 
     def simulated(obs, start, n):
-        return ob.simulate(setup.index, obs, key, n, start=start)
+        return _simulated(setup, obs, seed, start, n)
 
     def rescaled(factor):
         def make(start, n):
@@ -334,6 +333,11 @@ def _scene_sets(setup, p: FalseMatchCalibration, seed: int) -> dict[str, Callabl
     return sets
 
 
+def _simulated(setup, obs: ob.ObservationConfig, seed: int, start: int, n: int):
+    """Scenes ``start`` … ``start + n − 1`` of ``obs`` and their truth: one key for all."""
+    return ob.simulate(setup.index, obs, jax.random.PRNGKey(seed), n, start=start)
+
+
 def _with_false_stars(setup, rate: float) -> ob.ObservationConfig:
     return dataclasses.replace(setup.observation, false_stars=ob.FalseStars(rate=rate))
 
@@ -362,8 +366,7 @@ def _record(
         prob, gross, _, _ = _chunk_outcomes(setup, _base(p), scenes, truth)
         return dict(scenes=stop - start, wrong_p=[float(x) for x in prob[gross]])
     obs, cfg = _comparisons(setup, p)[name]
-    key = jax.random.PRNGKey(seed)
-    scenes, truth = ob.simulate(setup.index, obs, key, stop - start, start=start)
+    scenes, truth = _simulated(setup, obs, seed, start, stop - start)
     _, gross, strict, ok = _chunk_outcomes(setup, cfg, scenes, truth)
     return [stop - start, *(int(np.sum(x)) for x in (ok & ~gross, strict, gross))]
 
