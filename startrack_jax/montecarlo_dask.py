@@ -67,6 +67,12 @@ def chunk_results(
         yield (s, e), result
 
 
+QUIET_SCHEDULER = {"dashboard_address": "127.0.0.1:0"}
+"""The scheduler's HTTP routes (its health and metrics, no dashboard) on a free local port:
+with ``dashboard_address=None`` alone, distributed still binds them to port 8787 and warns when
+another cluster (a second run, a parallel test) holds it."""
+
+
 @contextlib.contextmanager
 def client_for(scheduler: str | None = None, workers: int | None = None):
     """A ``distributed.Client`` (module docstring), closed on exit; None when neither is
@@ -88,7 +94,11 @@ def client_for(scheduler: str | None = None, workers: int | None = None):
         raise UsageError(f"--workers must be a positive integer, got {workers!r}")
     with (
         LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            scheduler_kwargs=QUIET_SCHEDULER,
         ) as cluster,
         Client(cluster) as client,
     ):
@@ -97,4 +107,4 @@ def client_for(scheduler: str | None = None, workers: int | None = None):
         yield client
 
 
-__all__ = ["chunk_results", "client_for", "task_results"]
+__all__ = ["QUIET_SCHEDULER", "chunk_results", "client_for", "task_results"]

@@ -11,6 +11,7 @@ import jax
 import numpy as np
 import pytest
 
+from startrack_jax import montecarlo_dask
 from startrack_jax.checkpoints import CheckpointError
 from startrack_jax.runners import trust
 
@@ -86,7 +87,11 @@ def test_dask_tasks_give_the_same_records_and_totals(plain, tmp_path):
     with (  # in-process workers: the Dask path (scatter, tasks, completion order) and the
         # compilations of the plain run reused
         distributed.LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+            n_workers=2,
+            threads_per_worker=1,
+            processes=False,
+            dashboard_address=None,
+            scheduler_kwargs=montecarlo_dask.QUIET_SCHEDULER,
         ) as cluster,
         distributed.Client(cluster) as client,
     ):
