@@ -96,7 +96,9 @@ def thesis_setup(
     )
     colours = (("B", "V"), ("V", "I"))
     index = ob.build_sky_index(observed, cfg, colours=colours)
-    database = build_database(ident, fov_deg, min_sep_deg=min_sep_deg, size_ratio=size_ratio)
+    database = build_database(
+        ident, fov_deg, min_sep_deg=min_sep_deg, size_ratio=size_ratio, neighbours=observed
+    )
     if tuple(database.colour_bands) != colours:
         raise ValueError(f"database colours {database.colour_bands} differ from {colours}")
     id_map = identification_rows(observed.ids, database.ids)

@@ -40,6 +40,8 @@ class PyramidMonteCarlo:
             below this (``PyramidConfig.max_false_match``; issue 11); 0: no acceptance test.
         mirror_test: refuse mirror-image skies (``PyramidConfig.mirror_test``).
         position_check: candidates near the triad's prediction (``PyramidConfig.position_check``).
+        withhold_confusable: no identity a close neighbour may be mistaken for
+            (``PyramidConfig.withhold_confusable``; the neighbours: the observation catalogue).
         checkpoint_dir: folder for the chunk files (resume / extend); "": none.
         identifier: "jax" (``starid.identify``, batched) or "reference" (the numpy oracle;
             same outcomes, ~20× slower).
@@ -65,6 +67,7 @@ class PyramidMonteCarlo:
     max_false_match: float = 0.0
     mirror_test: bool = False
     position_check: bool = False
+    withhold_confusable: bool = False
     checkpoint_dir: str = ""
     identifier: str = "jax"
     curves: str = "analytic"
@@ -108,6 +111,7 @@ class PyramidMonteCarlo:
             max_false_match=self.max_false_match if self.max_false_match > 0 else None,
             mirror_test=self.mirror_test,
             position_check=self.position_check,
+            withhold_confusable=self.withhold_confusable,
         )
 
 

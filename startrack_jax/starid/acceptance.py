@@ -24,6 +24,21 @@ The reference's other trust rules live here too, in numpy: the whole match's han
 puts it). The position check keeps the (2δθ)² region above honest: without it a star is also
 matched at the second crossing of the three bands, the reflection of the first through the
 triad, which for a nearly collinear triad lies within δθ of all three separations too.
+
+*Confusable* catalogue stars (``confusable_stars``, ``PyramidConfig.withhold_confusable``):
+uniqueness among the identification catalogue's candidates does not make an identity safe
+when the sky holds another star the observed one may be — a close pair whose other member
+was missed or failed a test by noise, or a star below the identification catalogue's limit
+beside a catalogue star that was not detected. A catalogue star C is confusable when one of
+its close neighbours X (``pairs``: the deeper catalogue the scenes come from) would pass the
+tests for C after the largest errors the identifier tolerates: X within (``POSITION_FACTOR``
++ 1) δθ of C (the region a candidate is accepted in reaches ``POSITION_FACTOR`` δθ from the
+observed direction, which may itself be δθ from X) and, under the magnitude filter of
+tolerance t, |m_X − m_C| < 2t (an observed magnitude t from X's passes within t of C's; a NaN
+magnitude passes, as in the filters). A confusable star is never an identity the identifier
+gives: a triad holding one is not used (the kernel is not confirmed, the next is tried), and
+a confirmation or remaining star whose unique candidate is one is left unidentified (−1; it
+does not count among the k identified stars).
 """
 
 from __future__ import annotations
@@ -34,6 +49,35 @@ import numpy as np
 from scipy import stats
 
 from .config import ARCSEC, COLLINEAR, POSITION_FACTOR
+
+
+def confusable_stars(close_separations, close_magnitudes, magnitudes, delta, magnitude_tol, xp=np):
+    """Which catalogue stars are confusable (module docstring): ``(N,)`` bool.
+
+    Args:
+        close_separations, close_magnitudes: ``PairDatabase`` fields, ``(N, K)`` [rad], [mag].
+        magnitudes: catalogue magnitudes ``(N,)``.
+        delta: δθ [rad]; magnitude_tol: the filter's t [mag], None when it is off.
+        xp: the array module (numpy for the reference, jax.numpy inside the batched one).
+    """
+    near = close_separations < (POSITION_FACTOR + 1) * delta
+    if magnitude_tol is not None:
+        near &= ~(xp.abs(close_magnitudes - magnitudes[:, None]) >= 2 * magnitude_tol)
+    return xp.any(near, axis=1)
+
+
+def withheld_stars(database, config) -> np.ndarray:
+    """The reference's ``(N,)`` bool: ``confusable_stars`` of a ``PairDatabase`` under the
+    config's δθ and magnitude filter, or none when ``withhold_confusable`` is off."""
+    if not config.withhold_confusable:
+        return np.zeros(database.n_stars, bool)
+    return confusable_stars(
+        database.close_separations,
+        database.close_magnitudes,
+        database.magnitudes,
+        config.tolerance_arcsec * ARCSEC,
+        config.magnitude_tolerance,
+    )
 
 
 def chance_identification_probability(n_catalogue: int, tolerance_arcsec: float) -> float:
@@ -80,7 +124,9 @@ def near_prediction(
 
 __all__ = [
     "chance_identification_probability",
+    "confusable_stars",
     "near_prediction",
     "proper_match",
     "pyramid_false_match",
+    "withheld_stars",
 ]

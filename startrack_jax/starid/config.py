@@ -67,6 +67,9 @@ class PyramidConfig:
             must also lie within ``POSITION_FACTOR`` δθ of the direction the identified triad
             predicts for it (not in the thesis: separations to three stars are met at two
             crossings, the second a reflection of the first).
+        withhold_confusable: never give a catalogue star that another star of the sky may be
+            mistaken for (a close neighbour in the database's neighbour catalogue:
+            ``acceptance.confusable_stars``) as an identity (not in the thesis).
     """
 
     tolerance_arcsec: float = 170.0
@@ -79,6 +82,7 @@ class PyramidConfig:
     max_false_match: float | None = None
     mirror_test: bool = False
     position_check: bool = False
+    withhold_confusable: bool = False
 
     def __post_init__(self) -> None:
         if not self.tolerance_arcsec > 0:

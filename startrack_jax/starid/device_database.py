@@ -38,6 +38,7 @@ class DeviceDatabase(eqx.Module):
         cos_max_sep, cos_min_sep: the database's cosine bounds (pairs have
             cos_max_sep ≤ cos θ ≤ cos_min_sep).
         min_sep: smallest usable separation [rad].
+        close_separations, close_magnitudes: ``(N, K)``, as ``PairDatabase``.
         tolerance: the largest δθ [″] the table serves (its bin width); static.
         capacity: neighbours per query (module docstring); static.
     """
@@ -57,6 +58,8 @@ class DeviceDatabase(eqx.Module):
     cos_max_sep: Float[Array, ""]
     cos_min_sep: Float[Array, ""]
     min_sep: Float[Array, ""]
+    close_separations: Float[Array, "N K"]
+    close_magnitudes: Float[Array, "N K"]
     tolerance: float = eqx.field(static=True)
     capacity: int = eqx.field(static=True)
 
@@ -128,6 +131,8 @@ def prepare_database(
         cos_max_sep=jnp.asarray(math.cos(math.radians(database.max_sep_deg))),
         cos_min_sep=jnp.asarray(math.cos(math.radians(database.min_sep_deg))),
         min_sep=jnp.asarray(math.radians(database.min_sep_deg)),
+        close_separations=jnp.asarray(database.close_separations),
+        close_magnitudes=jnp.asarray(database.close_magnitudes),
         tolerance=float(tolerance_arcsec),
         capacity=cap,
     )

@@ -46,7 +46,7 @@ from jax import lax
 from jaxtyping import Array, Float, Int
 
 from ..attitude import wahba_svd
-from .acceptance import chance_identification_probability
+from .acceptance import chance_identification_probability, confusable_stars
 from .config import COLLINEAR, PyramidConfig, Status, Tolerances
 from .device_database import DeviceDatabase, prepare_database
 from .false_match import binomial_tail
@@ -56,6 +56,7 @@ from .pyramid_steps import (
     confirm,
     first_kernel,
     kernel_stars,
+    magnitude_tolerance,
     next_kernel,
     triangles,
     with_triad,
@@ -65,10 +66,11 @@ RUNNING = -1  # loop state: no outcome yet
 
 
 def _identify_scene(
-    db: DeviceDatabase, config: PyramidConfig, tol: Tolerances, chunk: int, v, m, c, mask
+    db: DeviceDatabase, config: PyramidConfig, tol: Tolerances, chunk: int, withheld, v, m, c, mask
 ):
     """One scene → (ids (n_max,), status, kernels tried, attitude (3, 3), kernel (4,)).
-    ``config``: the switches (static); ``tol``: their values (traced)."""
+    ``config``: the switches (static); ``tol``: their values (traced); ``withheld``: the
+    confusable catalogue stars ``(N,)`` (None: ``withhold_confusable`` off)."""
     n_max = mask.shape[0]
     sc, order, slot = compact_scene(db, config, tol, v, m, c, mask)
     n = sc.n
@@ -92,9 +94,11 @@ def _identify_scene(
             over, Status.OVERFLOW, jnp.where((n == 3) & (cnt > 1), Status.AMBIGUOUS, status)
         )
         unique = (cnt == 1) & ~over
+        if withheld is not None:  # reference: a confusable triad star, next kernel
+            unique &= ~jnp.any(withheld[tri])
 
         def confirmed(_):
-            return confirm(db, config, tol, sc, (i, j, k), tri)
+            return confirm(db, config, tol, sc, (i, j, k), tri, withheld)
 
         def skip(_):
             return none_ids, jnp.int32(-1), jnp.zeros((), bool)
@@ -174,7 +178,7 @@ def _retried(status):
 
 
 def _mirror_tested_scene(
-    db: DeviceDatabase, config: PyramidConfig, tol: Tolerances, chunk: int, v, m, c, mask
+    db: DeviceDatabase, config: PyramidConfig, tol: Tolerances, chunk: int, withheld, v, m, c, mask
 ):
     """``_identify_scene`` with the mirror test (reference module docstring): a scene that
     fails (``_retried``) is identified again with x negated, and if its mirror image
@@ -183,14 +187,15 @@ def _mirror_tested_scene(
     steps over one copy of the scene's program; under vmap a scene that needs no second pass
     runs it empty (its mask cleared), so the loop costs what its failed scenes cost."""
     flip = jnp.array([-1.0, 1.0, 1.0], v.dtype)
-    shapes = jax.eval_shape(lambda *x: _identify_scene(db, config, tol, chunk, *x), v, m, c, mask)
+    scene = functools.partial(_identify_scene, db, config, tol, chunk, withheld)
+    shapes = jax.eval_shape(scene, v, m, c, mask)
     blank = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
 
     def body(st):
         p, first, _ = st
         again = p == 1
         keep = mask & ~(again & ~_retried(first[1]))
-        out = _identify_scene(db, config, tol, chunk, jnp.where(again, v * flip, v), m, c, keep)
+        out = scene(jnp.where(again, v * flip, v), m, c, keep)
         first = jax.tree.map(lambda a, b: jnp.where(again, a, b), first, out)
         return p + 1, first, out
 
@@ -246,10 +251,16 @@ def _identify_batch(
     mask,
     vectorise: bool = False,
 ):
+    withheld = None
+    if config.withhold_confusable:  # once per call, not per scene
+        mag = magnitude_tolerance(config, tol)
+        withheld = confusable_stars(
+            db.close_separations, db.close_magnitudes, db.magnitudes, tol.pair, mag, xp=jnp
+        )
+    scene = _mirror_tested_scene if config.mirror_test else _identify_scene
+
     def one(*x):
-        if config.mirror_test:
-            return _mirror_tested_scene(db, config, tol, chunk, *x)
-        return _identify_scene(db, config, tol, chunk, *x)
+        return scene(db, config, tol, chunk, withheld, *x)
 
     out = jax.vmap(one)(v, m, c, mask) if vectorise else lax.map(lambda x: one(*x), (v, m, c, mask))
     return Identification(*out)

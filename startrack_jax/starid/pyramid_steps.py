@@ -283,10 +283,17 @@ def triangles(
 
 
 def confirm(
-    db: DeviceDatabase, config: PyramidConfig, tol: Tolerances, sc: SceneStars, kernel, tri
+    db: DeviceDatabase,
+    config: PyramidConfig,
+    tol: Tolerances,
+    sc: SceneStars,
+    kernel,
+    tri,
+    withheld: Array | None,
 ):
-    """Steps 6–7 of the reference: every other star's unique candidate against the triad.
-    Returns (local ids (n_max,), confirmation star or −1, overflow)."""
+    """Steps 6–7 of the reference: every other star's unique candidate against the triad, but
+    none that is ``withheld`` (``(N,)`` bool or None). Returns (local ids (n_max,),
+    confirmation star or −1, overflow)."""
     n_max = sc.m.shape[0]
     i, j, k = kernel
     big_i, big_j, big_k = tri[0], tri[1], tri[2]
@@ -312,6 +319,8 @@ def confirm(
         ok &= cosine >= jnp.cos(jnp.minimum(POSITION_FACTOR * tol.pair, math.pi))
     unique = jnp.sum(ok, axis=1) == 1
     pick = jnp.take_along_axis(cand, jnp.argmax(ok, axis=1)[:, None], 1)[:, 0]
+    if withheld is not None:
+        unique &= ~withheld[pick]
     found = jnp.where(unique, pick, -1).astype(jnp.int32)
     r_conf = jnp.where(jnp.any(unique), jnp.argmax(unique), -1).astype(jnp.int32)
     local = with_triad(found, (i, j, k), tri)

@@ -47,6 +47,9 @@ Algorithm (n = number of valid observed stars; i, j, k, r index the observed lis
    Wahba/SVD attitude of the three triad stars; ``near_prediction``) before uniqueness is
    judged: three separations are also met at the crossing reflected through the triad, and
    one such star, degrees from where it is seen, can pull the attitude of step 9 by degrees.
+   With ``withhold_confusable`` (not in the thesis) a triad holding a confusable catalogue
+   star (``acceptance.confusable_stars``) is not confirmed (next kernel), and a star of steps
+   6–7 whose unique candidate is confusable stays −1 (and cannot confirm).
 8. Acceptance (not in the thesis; off unless ``max_false_match`` is set): the confirmed
    kernel's false-match probability P (``acceptance``: k stars identified beyond the pyramid's
    3 or 4, of the n − 3 or n − 4 others, T = kernels tried so far, this one included) must be
@@ -89,7 +92,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..attitude import estimate_attitude
-from .acceptance import near_prediction, proper_match, pyramid_false_match
+from .acceptance import near_prediction, proper_match, pyramid_false_match, withheld_stars
 from .config import ARCSEC, COLLINEAR, PyramidConfig, Status
 from .kernels import kernel_sequence
 from .kvector import kvector_query
@@ -328,9 +331,7 @@ def _identify_once(
     magnitudes = np.asarray(magnitudes, dtype=np.float64)
     mask = np.ones(n_entries, bool) if mask is None else np.asarray(mask, dtype=bool)
     valid = np.flatnonzero(valid_entries(vectors, magnitudes, mask, config))
-    n = len(valid)
-    v = vectors[valid]
-    m = magnitudes[valid]
+    n, v, m = len(valid), vectors[valid], magnitudes[valid]
     if colours is None:
         c = np.full((n, database.colours.shape[1]), np.nan)
     else:
@@ -351,6 +352,7 @@ def _identify_once(
         return SceneResult(ids, Status.TOO_FEW_STARS, 0, nan_att, none)
 
     sc = _Scene(database, v, m, c, config)
+    withheld = withheld_stars(database, config)
     seq = _sequence(config.kernel_kind, n)
     limit = len(seq) if config.max_kernels is None else min(config.max_kernels, len(seq))
     saw_ambiguous = saw_rejected = False
@@ -366,6 +368,8 @@ def _identify_once(
                     return SceneResult(ids, Status.AMBIGUOUS, t + 1, nan_att, none)
             continue
         cat = tuple(int(x) for x in tri[0])
+        if withheld[list(cat)].any():
+            continue  # a confusable triad star: next kernel
         local = np.full(n, -1, np.int64)
         local[[i, j, k]] = cat
         r_conf = -1
@@ -378,7 +382,7 @@ def _identify_once(
                 if r in (i, j, k):
                     continue
                 cand = sc.star_candidates(r, (i, j, k), cat, triad)
-                if len(cand) == 1:
+                if len(cand) == 1 and not withheld[cand[0]]:
                     found[r] = int(cand[0])
                     if r_conf < 0:
                         r_conf = r
@@ -415,8 +419,7 @@ def _withdraw_conflicts(local: np.ndarray, pyramid: tuple[int, ...]) -> None:
     got = np.flatnonzero(local >= 0)
     values, counts = np.unique(local[got], return_counts=True)
     for s in values[counts > 1]:
-        holders = np.flatnonzero(local == s)
-        for h in holders:
+        for h in np.flatnonzero(local == s):
             if h not in pyramid:
                 local[h] = -1
 
@@ -440,11 +443,7 @@ def identify_reference(
         np.ones(b),
     )
     for s in range(b):
-        res = identify_scene(database, vec[s], mag[s], col[s], mask[s], config)
-        out.ids[s] = res.ids
-        out.status[s] = int(res.status)
-        out.n_kernels[s] = res.n_kernels
-        out.attitudes[s] = res.attitude
-        out.kernels[s] = res.kernel
-        out.false_match[s] = res.false_match
+        r = identify_scene(database, vec[s], mag[s], col[s], mask[s], config)
+        out.ids[s], out.status[s], out.n_kernels[s] = r.ids, int(r.status), r.n_kernels
+        out.attitudes[s], out.kernels[s], out.false_match[s] = r.attitude, r.kernel, r.false_match
     return out

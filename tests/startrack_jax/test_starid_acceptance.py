@@ -1,8 +1,9 @@
 """Acceptance by the false-match probability and the mirror test (reference steps 8 and the
-mirror test) and the position check (step 7): the batched identifier equals the reference, P
-matches scipy's binomial, a mirrored sky is reported as MIRROR_IMAGE exactly where the true sky
-is identified, random-point scenes are not accepted more often than the threshold allows, and a
-star at the reflected crossing of the separation bands is identified only without the check."""
+mirror test), the position check and the confusable stars withheld (step 7): the batched
+identifier equals the reference and gives no withheld identity, P matches scipy's binomial,
+a mirrored sky is reported as MIRROR_IMAGE exactly where the true sky is identified,
+random-point scenes are not accepted more often than the threshold allows, and a star at the
+reflected crossing of the separation bands is identified only without the check."""
 
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from startrack_jax.attitude import estimate_attitude
 from startrack_jax.presets import thesis_setup
 from startrack_jax.starid import PyramidConfig, Status, build_database, identify, identify_reference
 from startrack_jax.starid import pyramid as pyr
+from startrack_jax.starid.acceptance import withheld_stars
 from startrack_jax.starid.config import ARCSEC, POSITION_FACTOR
 
 from .test_starid_pyramid import assert_same
@@ -50,9 +52,11 @@ def _mirrored(scenes: ob.Scenes) -> ob.Scenes:
     )
 
 
-@pytest.mark.parametrize("position_check", [False, True])
-def test_batched_equals_reference(setup, position_check):
-    cfg = dataclasses.replace(CONFIG, position_check=position_check)
+@pytest.mark.parametrize("position_check, withhold", [(False, False), (True, False), (True, True)])
+def test_batched_equals_reference(setup, position_check, withhold):
+    cfg = dataclasses.replace(CONFIG, position_check=position_check, withhold_confusable=withhold)
+    withheld = np.flatnonzero(withheld_stars(setup.database, cfg))
+    assert (len(withheld) > 0) == withhold  # the rule's own oracle: test_starid_confusable
     sc, _ = ob.simulate(setup.index, setup.observation, jax.random.PRNGKey(5), 120)
     false_stars = dataclasses.replace(setup.observation, false_stars=ob.FalseStars(rate=3.0))
     fs, _ = ob.simulate(setup.index, false_stars, jax.random.PRNGKey(8), 120)
@@ -60,6 +64,7 @@ def test_batched_equals_reference(setup, position_check):
         out = identify(setup.database, scenes, cfg)
         ref = identify_reference(setup.database, scenes, cfg)
         assert_same(ref, out)
+        assert not np.isin(ref.ids, withheld).any()
         np.testing.assert_allclose(
             pyr.as_numpy(out)["false_match"], ref.false_match, rtol=1e-9, atol=1e-300
         )
