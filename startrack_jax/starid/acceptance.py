@@ -11,12 +11,9 @@ catalogue's mean density ρ = N / 4π a tested star is identified by chance with
 
     p = 1 − exp(−ρ (2δθ)²),
 
-and with k of the n observed stars beyond the triad identified (the pyramid's fourth star
-among them: a wrong triad is confirmed only by such a chance match) the false-match
-probability is P = T · P(X ≥ k), X ~ Binomial(n, p), T the kernels tried (a Bonferroni bound
-over the hypotheses the search looked at), 1 when k = 0 (nothing beyond the triad checked
-it). The triad is not counted: it is the hypothesis, found by searching the catalogue for it.
-The
+and with k of the n observed stars beyond the pyramid identified the false-match probability
+is P = T · P(X ≥ k), X ~ Binomial(n, p), T the kernels tried (a Bonferroni bound over the
+hypotheses the search looked at), 1 when k = 0 (nothing beyond the pyramid checked it). The
 model ignores the clustering of catalogue stars and the real intersection's shape; the
 calibration experiment measures how far that moves it. Plain Python: the reference identifier
 (numpy, scipy: ``pyramid_false_match``) and the batched one (JAX) both take p from here.
@@ -91,15 +88,21 @@ def chance_identification_probability(n_catalogue: int, tolerance_arcsec: float)
 
 
 def pyramid_false_match(
-    local: np.ndarray, n: int, n_catalogue: int, tolerance_arcsec: float, n_tried: int
+    local: np.ndarray,
+    n: int,
+    confirmed: bool,
+    n_catalogue: int,
+    tolerance_arcsec: float,
+    n_tried: int,
 ) -> float:
-    """Step 8's P for a kernel's identities ``local`` (triad first-class, module docstring;
-    scipy's binomial: the oracle the batched identifier's jax.scipy betainc is checked against)."""
-    k = int(np.sum(local >= 0)) - 3
+    """Step 8's P for a confirmed kernel's identities ``local`` (scipy's binomial: the
+    oracle the batched identifier's jax.scipy betainc is checked against)."""
+    n_pyr = 4 if confirmed else 3
+    k = int(np.sum(local >= 0)) - n_pyr
     if k <= 0:
         return 1.0
     p = chance_identification_probability(n_catalogue, tolerance_arcsec)
-    return float(min(1.0, n_tried * stats.binom.sf(k - 1, n - 3, p)))
+    return float(min(1.0, n_tried * stats.binom.sf(k - 1, n - n_pyr, p)))
 
 
 def proper_match(v: np.ndarray, catalog_vectors: np.ndarray, local: np.ndarray) -> bool:

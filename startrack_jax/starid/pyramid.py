@@ -108,8 +108,9 @@ def _identify_scene(
         done3 = unique & (n == 3)
         done4 = unique & (n > 3) & (r_conf >= 0) & ~c_over
         # step 8 (reference): acceptance by the false-match probability
-        found = jnp.sum(jnp.where(done3, three, conf_ids) >= 0) - 3  # beyond the triad
-        p_kernel = jnp.minimum(1.0, (t + 1) * binomial_tail(found, n - 3, p_chance))
+        n_pyr = jnp.where(done3, 3, 4)
+        found = jnp.sum(jnp.where(done3, three, conf_ids) >= 0) - n_pyr
+        p_kernel = jnp.minimum(1.0, (t + 1) * binomial_tail(found, n - n_pyr, p_chance))
         p_kernel = jnp.where(found > 0, p_kernel, 1.0)
         if config.mirror_test:  # reference proper_match: the whole match's handedness
             cand = jnp.where(done3, three, conf_ids)

@@ -51,8 +51,8 @@ Algorithm (n = number of valid observed stars; i, j, k, r index the observed lis
    star (``acceptance.confusable_stars``) is not confirmed (next kernel), and a star of steps
    6–7 whose unique candidate is confusable stays −1 (and cannot confirm).
 8. Acceptance (not in the thesis; off unless ``max_false_match`` is set): the confirmed
-   kernel's false-match probability P (``acceptance``: k stars identified beyond the triad,
-   the fourth star included, of the n − 3 others, T = kernels tried so far, this one) must be
+   kernel's false-match probability P (``acceptance``: k stars identified beyond the pyramid's
+   3 or 4, of the n − 3 or n − 4 others, T = kernels tried so far, this one included) must be
    below ``max_false_match``; otherwise the kernel is rejected and the next is tried. Every
    identified scene reports its P (1 where not identified). With ``mirror_test`` a kernel is
    also rejected when its identified stars fit the sky only with a reflection,
@@ -394,7 +394,9 @@ def _identify_once(
         if config.mirror_test and not proper_match(v, database.vectors, local):
             saw_rejected = True
             continue  # step 8: the match as a whole is mirrored
-        prob = pyramid_false_match(local, n, database.n_stars, config.tolerance_arcsec, t + 1)
+        prob = pyramid_false_match(
+            local, n, r_conf >= 0, database.n_stars, config.tolerance_arcsec, t + 1
+        )
         if config.max_false_match is not None and not prob < config.max_false_match:
             saw_rejected = True
             continue  # step 8: not accepted, next kernel

@@ -138,8 +138,8 @@ def test_false_match_probability_formula(setup):
     p = chance_identification_probability(setup.database.n_stars, CONFIG.tolerance_arcsec)
     for s in np.flatnonzero(out["status"] == Status.IDENTIFIED)[:10]:
         n = int(np.sum(np.asarray(sc.mask[s])))
-        k = int(np.sum(out["ids"][s] >= 0)) - 3  # beyond the triad, the fourth star included
-        want = 1.0 if k <= 0 else min(1.0, out["n_kernels"][s] * stats.binom.sf(k - 1, n - 3, p))
+        k = int(np.sum(out["ids"][s] >= 0)) - 4
+        want = 1.0 if k <= 0 else min(1.0, out["n_kernels"][s] * stats.binom.sf(k - 1, n - 4, p))
         assert out["false_match"][s] == pytest.approx(want, rel=1e-9)
 
 
