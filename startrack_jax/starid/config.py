@@ -12,6 +12,8 @@ from typing import NamedTuple
 import numpy as np
 from jaxtyping import ArrayLike, Float
 
+from .pairs import CLOSE_RADIUS_DEG
+
 ARCSEC = math.pi / (180 * 3600)
 # |triple product| below which a triad counts as collinear (no handedness). A real triad at
 # ≥ 1° separations with 1″ of centroid noise has |b_i·(b_j × b_k)| ≳ 1e-9; rounding gives 1e-16.
@@ -69,7 +71,8 @@ class PyramidConfig:
             crossings, the second a reflection of the first).
         withhold_confusable: never give a catalogue star that another star of the sky may be
             mistaken for (a close neighbour in the database's neighbour catalogue:
-            ``acceptance.confusable_stars``) as an identity (not in the thesis).
+            ``acceptance.confusable_stars``) as an identity (not in the thesis); for δθ up to
+            ``pairs.CLOSE_RADIUS_DEG`` / (``POSITION_FACTOR`` + 1) (600″).
     """
 
     tolerance_arcsec: float = 170.0
@@ -96,6 +99,14 @@ class PyramidConfig:
         if self.max_false_match is not None and not 0 < self.max_false_match <= 1:
             raise ValueError(
                 f"max_false_match must be None or in (0, 1], got {self.max_false_match!r}"
+            )
+        if self.withhold_confusable and (
+            (POSITION_FACTOR + 1) * self.tolerance_arcsec > CLOSE_RADIUS_DEG * 3600
+        ):
+            raise ValueError(
+                f"withhold_confusable reads neighbours within {CLOSE_RADIUS_DEG}°, so it "
+                f"serves δθ ≤ {CLOSE_RADIUS_DEG * 3600 / (POSITION_FACTOR + 1):g}″, not "
+                f"{self.tolerance_arcsec}″"
             )
         if self.colour_tolerances is not None:
             object.__setattr__(self, "colour_tolerances", tuple(self.colour_tolerances))

@@ -100,3 +100,15 @@ def test_a_star_below_the_limit_beside_a_catalogue_star_is_withheld():
             out = out if isinstance(out, dict) else dataclasses.asdict(out)
             assert out["status"][0] == Status.IDENTIFIED
             np.testing.assert_array_equal(out["ids"][0], [0, 1, 2, 3, 4, 5, want_x])
+
+
+def test_bad_input():
+    v, mag = _clustered_sky(20, 5)
+    v[3] = np.nan
+    with pytest.raises(ValueError, match="neighbour catalogue positions"):
+        build_database(_working(v[:3], mag[:3]), 20.0, neighbours=_working(v, mag))
+    limit = CLOSE_RADIUS_DEG * 3600 / (POSITION_FACTOR + 1)  # 600″: the table's reach
+    PyramidConfig(tolerance_arcsec=limit, withhold_confusable=True)
+    with pytest.raises(ValueError, match="withhold_confusable"):
+        PyramidConfig(tolerance_arcsec=limit * 1.01, withhold_confusable=True)
+    PyramidConfig(tolerance_arcsec=limit * 1.01)  # the table is not read
