@@ -44,14 +44,24 @@ does not count among the k identified stars).
 from __future__ import annotations
 
 import math
+from types import ModuleType
 
 import numpy as np
+from jaxtyping import ArrayLike, Bool
 from scipy import stats
 
-from .config import ARCSEC, COLLINEAR, POSITION_FACTOR
+from .config import ARCSEC, COLLINEAR, POSITION_FACTOR, PyramidConfig
+from .pairs import PairDatabase
 
 
-def confusable_stars(close_separations, close_magnitudes, magnitudes, delta, magnitude_tol, xp=np):
+def confusable_stars(
+    close_separations: ArrayLike,
+    close_magnitudes: ArrayLike,
+    magnitudes: ArrayLike,
+    delta: ArrayLike,
+    magnitude_tol: ArrayLike | None,
+    xp: ModuleType = np,
+) -> Bool[ArrayLike, " N"]:
     """Which catalogue stars are confusable (module docstring): ``(N,)`` bool.
 
     Args:
@@ -60,13 +70,14 @@ def confusable_stars(close_separations, close_magnitudes, magnitudes, delta, mag
         delta: δθ [rad]; magnitude_tol: the filter's t [mag], None when it is off.
         xp: the array module (numpy for the reference, jax.numpy inside the batched one).
     """
-    near = close_separations < (POSITION_FACTOR + 1) * delta
+    near = xp.asarray(close_separations) < (POSITION_FACTOR + 1) * delta
     if magnitude_tol is not None:
-        near &= ~(xp.abs(close_magnitudes - magnitudes[:, None]) >= 2 * magnitude_tol)
+        gap = xp.abs(xp.asarray(close_magnitudes) - xp.asarray(magnitudes)[:, None])
+        near &= ~(gap >= 2 * magnitude_tol)
     return xp.any(near, axis=1)
 
 
-def withheld_stars(database, config) -> np.ndarray:
+def withheld_stars(database: PairDatabase, config: PyramidConfig) -> np.ndarray:
     """The reference's ``(N,)`` bool: ``confusable_stars`` of a ``PairDatabase`` under the
     config's δθ and magnitude filter, or none when ``withhold_confusable`` is off."""
     if not config.withhold_confusable:
