@@ -86,6 +86,7 @@ class PyramidMonteCarlo:
             raise ValueError(f"max_false_match must be in [0, 1], not {self.max_false_match}")
         if not self.centroid_noise_scale > 0:
             raise ValueError(f"centroid_noise_scale must be > 0, not {self.centroid_noise_scale}")
+        self.pyramid()  # PyramidConfig's own checks, before anything runs or is written
 
     def setup(self) -> MonteCarloSetup:
         """``presets.thesis_setup`` with these parameters."""

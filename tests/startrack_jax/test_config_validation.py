@@ -289,3 +289,8 @@ def test_monte_carlo_acceptance_threshold_is_checked():
     p = parse_params(PyramidMonteCarlo, dict(max_false_match=1e-3, mirror_test=True), "cfg")
     assert p.pyramid().max_false_match == 1e-3 and p.pyramid().mirror_test
     assert PyramidMonteCarlo().pyramid().max_false_match is None
+    # PyramidConfig's own checks are parse errors too (a message, not a traceback mid-run)
+    with pytest.raises(ConfigError, match="withhold_confusable reads neighbours within"):
+        parse_params(
+            PyramidMonteCarlo, dict(tolerance_arcsec=700.0, withhold_confusable=True), "cfg"
+        )
