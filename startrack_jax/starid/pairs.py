@@ -137,14 +137,13 @@ def build_database(
     ij, cos = ij[keep], cos[keep]
     order = np.lexsort((ij[:, 1], ij[:, 0], cos))
     ij, cos = ij[order], cos[order]
-    magnitudes = np.asarray(catalog.magnitudes, dtype=np.float64)
     near = catalog if neighbours is None else neighbours
     close_sep, close_mag = _close_neighbours(
         vec, np.asarray(near.vectors, np.float64), np.asarray(near.magnitudes, np.float64)
     )
     return PairDatabase(
         vectors=vec,
-        magnitudes=magnitudes,
+        magnitudes=np.asarray(catalog.magnitudes, dtype=np.float64),
         colours=np.asarray(catalog.colours, dtype=np.float64).reshape(len(vec), -1),
         ids=np.asarray(catalog.ids, dtype=np.int64),
         colour_bands=tuple(catalog.colour_bands),
@@ -175,8 +174,8 @@ def _close_neighbours(vec: np.ndarray, near: np.ndarray, near_mag: np.ndarray):
     )
     chord, rows = chord.reshape(len(vec), k), rows.reshape(len(vec), k)
     found = np.isfinite(chord)  # cKDTree: inf chord (and row M) where fewer lie in range
-    theta = np.where(found, 2 * np.arcsin(np.minimum(np.where(found, chord, 0.0), 2.0) / 2), np.inf)
-    keep = np.isfinite(theta) & (theta >= SAME_STAR_ARCSEC * math.pi / (180 * 3600))
+    theta = 2 * np.arcsin(np.minimum(np.where(found, chord, 0.0), 2.0) / 2)  # read where kept
+    keep = found & (theta >= SAME_STAR_ARCSEC * math.pi / (180 * 3600))
     slot = np.cumsum(keep, axis=1) - 1  # rank among the kept
     star, col = np.nonzero(keep & (slot < CLOSE_NEIGHBOURS))
     sep[star, slot[star, col]] = theta[star, col]

@@ -310,11 +310,12 @@ def identify_scene(
             (or magnitude, under the magnitude filter) counts as masked (module docstring).
         config: the switches.
     """
-    res = _identify_once(database, vectors, magnitudes, colours, mask, config)
+    withheld = withheld_stars(database, config)  # once for both passes
+    res = _identify_once(database, vectors, magnitudes, colours, mask, config, withheld)
     if not config.mirror_test or res.status in (Status.IDENTIFIED, Status.TOO_FEW_STARS):
         return res
     flipped = np.asarray(vectors, dtype=np.float64) * np.array([-1.0, 1.0, 1.0])
-    mirrored = _identify_once(database, flipped, magnitudes, colours, mask, config)
+    mirrored = _identify_once(database, flipped, magnitudes, colours, mask, config, withheld)
     tried = res.n_kernels + mirrored.n_kernels
     if mirrored.status == Status.IDENTIFIED:
         return SceneResult(
@@ -324,7 +325,7 @@ def identify_scene(
 
 
 def _identify_once(
-    database: PairDatabase, vectors, magnitudes, colours, mask, config: PyramidConfig
+    database: PairDatabase, vectors, magnitudes, colours, mask, config: PyramidConfig, withheld
 ) -> SceneResult:
     vectors = np.asarray(vectors, dtype=np.float64)
     n_entries = len(vectors)
@@ -352,7 +353,6 @@ def _identify_once(
         return SceneResult(ids, Status.TOO_FEW_STARS, 0, nan_att, none)
 
     sc = _Scene(database, v, m, c, config)
-    withheld = withheld_stars(database, config)
     seq = _sequence(config.kernel_kind, n)
     limit = len(seq) if config.max_kernels is None else min(config.max_kernels, len(seq))
     saw_ambiguous = saw_rejected = False
