@@ -45,6 +45,8 @@ class TrackingSequences:
     lost_frame_rate: fraction of blank frames. false_star_rate: mean false stars per frame.
     centroid_sigma_arcsec, k_sigma, max_false_match: ``TrackingConfig``.
     max_false_match_lost_in_space: the lost-in-space identifier's acceptance (None: off).
+    withhold_confusable: the confusable-star rule in both identifiers (``TrackingConfig`` and
+        ``PyramidConfig``'s switch of that name).
     """
 
     n_sequences: int = 10_000
@@ -60,6 +62,7 @@ class TrackingSequences:
     k_sigma: float = 5.0
     max_false_match: float = 1e-6
     max_false_match_lost_in_space: float | None = None
+    withhold_confusable: bool = False
 
 
 def _timed(f):
@@ -90,13 +93,21 @@ def _add(total: dict[str, int], part: dict[str, int]) -> None:
 
 def run_tracking_sequences(p: TrackingSequences, seed: int) -> RunResult:
     pyramid = dataclasses.replace(
-        PyramidConfig.v03(), mirror_test=True, max_false_match=p.max_false_match_lost_in_space
+        PyramidConfig.v03(),
+        mirror_test=True,
+        max_false_match=p.max_false_match_lost_in_space,
+        withhold_confusable=p.withhold_confusable,
     )
     setup = thesis_setup("magnitude", pyramid)
     obs = dataclasses.replace(setup.observation, false_stars=ob.FalseStars(p.false_star_rate))
     device_db = prepare_database(setup.database, pyramid.tolerance_arcsec)
     tdb = prepare_tracking(setup.database, p.max_window_deg)
-    cfg = TrackingConfig(p.centroid_sigma_arcsec, p.k_sigma, p.max_false_match)
+    cfg = TrackingConfig(
+        p.centroid_sigma_arcsec,
+        p.k_sigma,
+        p.max_false_match,
+        withhold_confusable=p.withhold_confusable,
+    )
     rng = np.random.default_rng(seed)
     key = jax.random.PRNGKey(seed)
     s = p.n_sequences

@@ -58,7 +58,7 @@ def confusable_stars(
     close_separations: ArrayLike,
     close_magnitudes: ArrayLike,
     magnitudes: ArrayLike,
-    delta: ArrayLike,
+    radius: ArrayLike,
     magnitude_tol: ArrayLike | None,
     xp: ModuleType = np,
 ) -> Bool[ArrayLike, " N"]:
@@ -67,14 +67,21 @@ def confusable_stars(
     Args:
         close_separations, close_magnitudes: ``PairDatabase`` fields, ``(N, K)`` [rad], [mag].
         magnitudes: catalogue magnitudes ``(N,)``.
-        delta: δθ [rad]; magnitude_tol: the filter's t [mag], None when it is off.
+        radius: the confusion radius [rad]: ``confusion_radius(δθ)`` for the Pyramid, 2 k σ
+            for the tracker (``tracking`` step 2); magnitude_tol: the filter's t [mag], None
+            when it is off.
         xp: the array module (numpy for the reference, jax.numpy inside the batched one).
     """
-    near = xp.asarray(close_separations) < (POSITION_FACTOR + 1) * delta
+    near = xp.asarray(close_separations) < radius
     if magnitude_tol is not None:
         gap = xp.abs(xp.asarray(close_magnitudes) - xp.asarray(magnitudes)[:, None])
         near &= ~(gap >= 2 * magnitude_tol)
     return xp.any(near, axis=1)
+
+
+def confusion_radius(delta: ArrayLike) -> ArrayLike:
+    """The Pyramid's confusion radius (``POSITION_FACTOR`` + 1) δθ [rad] (module docstring)."""
+    return (POSITION_FACTOR + 1) * delta
 
 
 def withheld_stars(database: PairDatabase, config: PyramidConfig) -> np.ndarray:
@@ -86,7 +93,7 @@ def withheld_stars(database: PairDatabase, config: PyramidConfig) -> np.ndarray:
         database.close_separations,
         database.close_magnitudes,
         database.magnitudes,
-        config.tolerance_arcsec * ARCSEC,
+        confusion_radius(config.tolerance_arcsec * ARCSEC),
         config.magnitude_tolerance,
     )
 
@@ -136,6 +143,7 @@ def near_prediction(
 __all__ = [
     "chance_identification_probability",
     "confusable_stars",
+    "confusion_radius",
     "near_prediction",
     "proper_match",
     "pyramid_false_match",

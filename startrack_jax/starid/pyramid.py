@@ -46,7 +46,7 @@ from jax import lax
 from jaxtyping import Array, Float, Int
 
 from ..attitude import wahba_svd
-from .acceptance import chance_identification_probability, confusable_stars
+from .acceptance import chance_identification_probability, confusable_stars, confusion_radius
 from .config import COLLINEAR, PyramidConfig, Status, Tolerances
 from .device_database import DeviceDatabase, prepare_database
 from .false_match import binomial_tail
@@ -254,8 +254,9 @@ def _identify_batch(
     withheld = None
     if config.withhold_confusable:  # once per call, not per scene
         mag = magnitude_tolerance(config, tol)
+        radius = confusion_radius(tol.pair)
         withheld = confusable_stars(
-            db.close_separations, db.close_magnitudes, db.magnitudes, tol.pair, mag, xp=jnp
+            db.close_separations, db.close_magnitudes, db.magnitudes, radius, mag, xp=jnp
         )
     scene = _mirror_tested_scene if config.mirror_test else _identify_scene
 

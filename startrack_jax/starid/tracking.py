@@ -55,94 +55,17 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
-from scipy.spatial import cKDTree
 
 from ..attitude import rotation_matrix
-from ..sky_cells import cell_of, cube_cells
+from ..sky_cells import cell_of
+from .acceptance import confusable_stars
 from .config import ARCSEC, PyramidConfig, Status
 from .device_database import DeviceDatabase
 from .false_match import false_match_probability
-from .pairs import PairDatabase
+from .pairs import CLOSE_RADIUS_DEG, PairDatabase
 from .pyramid import as_numpy, identify, padded_rows, typed_array
 from .pyramid_steps import compaction
-
-
-class TrackingDatabase(eqx.Module):
-    """The identification catalogue indexed for association (module docstring, step 2).
-
-    Attributes:
-        vectors: catalogue unit vectors, ``(N + 1, 3)``; the last row is a zero-vector dummy
-            (padding: its cosine with any direction is 0, never inside a window < 90°).
-        magnitudes: ``(N + 1,)`` (NaN: unknown; the dummy's is NaN).
-        cell_stars: ``(6 grid², K)`` int32 rows of the stars within a cell's radius +
-            ``max_window`` of its centre, padded with N.
-        cell_density: ``(6 grid²,)`` catalogue stars per steradian within ``density_radius``
-            of the cell's centre.
-        max_window: [rad] the widest association window the table serves; static (host-side
-            checks only).
-        grid: cube-map cells per face edge; static.
-    """
-
-    vectors: Float[Array, "N1 3"]
-    magnitudes: Float[Array, " N1"]
-    cell_stars: Int[Array, "C K"]
-    cell_density: Float[Array, " C"]
-    max_window: float = eqx.field(static=True)
-    grid: int = eqx.field(static=True)
-
-
-def prepare_tracking(
-    database: PairDatabase, max_window_deg: float = 2.0, density_radius_deg: float | None = None
-) -> TrackingDatabase:
-    """Index ``database``'s catalogue for ``track`` (ids are rows of ``database``, as
-    ``identify``'s).
-
-    Args:
-        database: ``build_database(...)``.
-        max_window_deg: the widest pass-1 window e + k σ that ``track`` will be asked for [deg].
-        density_radius_deg: cone radius over which the local density ρ is counted [deg];
-            default half the FOV diagonal (``database.max_sep_deg / 2``).
-
-    Raises:
-        ValueError: a window outside (0, 20]° or a density radius outside (0, 90]°.
-    """
-    if not 0 < max_window_deg <= 20:
-        raise ValueError(f"max_window_deg must be in (0, 20], got {max_window_deg!r}")
-    radius = database.max_sep_deg / 2 if density_radius_deg is None else density_radius_deg
-    if not 0 < radius <= 90:
-        raise ValueError(f"density_radius_deg must be in (0, 90], got {radius!r}")
-    window = math.radians(max_window_deg)
-    # cells about as wide as the window: ~ (1 + 2)² window areas of candidates per lookup
-    grid = int(min(256, max(4, math.ceil(math.pi / 2 / (2 * window)))))
-    centres, cell_radius = cube_cells(grid)
-    vec = np.asarray(database.vectors, np.float64)
-    n = len(vec)
-
-    def chord(angle: float) -> float:
-        return 2 * math.sin(min(angle, math.pi) / 2)
-
-    tree = cKDTree(vec) if n else None
-    lists = [
-        tree.query_ball_point(c, chord(r + window + 1e-9)) if n else []
-        for c, r in zip(centres, cell_radius, strict=True)
-    ]
-    width = max(1, max(len(x) for x in lists))
-    cells = np.full((len(lists), width), n, np.int32)
-    for i, x in enumerate(lists):
-        cells[i, : len(x)] = np.sort(x)
-    r = math.radians(radius)
-    counts = (
-        tree.query_ball_point(centres, chord(r), return_length=True) if n else np.zeros(len(lists))
-    )
-    density = np.asarray(counts, np.float64) / (2 * math.pi * (1 - math.cos(r)))
-    return TrackingDatabase(
-        vectors=jnp.asarray(np.vstack([vec, np.zeros((1, 3))])),
-        magnitudes=jnp.asarray(np.append(np.asarray(database.magnitudes, np.float64), np.nan)),
-        cell_stars=jnp.asarray(cells),
-        cell_density=jnp.asarray(np.maximum(density, 1.0 / (4 * math.pi))),
-        max_window=window,
-        grid=grid,
-    )
+from .tracking_database import TrackingDatabase, prepare_tracking
 
 
 def _scalar(x):
@@ -165,6 +88,7 @@ class TrackingConfig(eqx.Module):
         max_stars: the first valid entries of a scene that are associated (list order:
             brightest first when the list is sorted by magnitude); the others get id −1.
         magnitude_tolerance: open-interval magnitude filter [mag] (§5.3.6); None: off (static).
+        withhold_confusable: never associate a confusable catalogue star (step 2; static).
     """
 
     centroid_sigma_arcsec: Float[ArrayLike, ""] = eqx.field(converter=_scalar, default=60.0)
@@ -173,6 +97,7 @@ class TrackingConfig(eqx.Module):
     min_matches: int = eqx.field(static=True, default=3)
     max_stars: int = eqx.field(static=True, default=16)
     magnitude_tolerance: float | None = eqx.field(static=True, default=None)
+    withhold_confusable: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self) -> None:
         for name in ("centroid_sigma_arcsec", "k_sigma", "max_false_match"):
@@ -214,9 +139,12 @@ class Track(eqx.Module):
     lost_in_space: Bool[Array, " B"]
 
 
-def _associate(tdb: TrackingDatabase, config: TrackingConfig, b, m, valid, attitude, window):
+def _associate(
+    tdb: TrackingDatabase, config: TrackingConfig, withheld, b, m, valid, attitude, window
+):
     """One pass (module docstring, step 2): ids ``(n,)`` (−1: none) of the unique catalogue star
-    within ``window`` [rad] of each predicted direction."""
+    within ``window`` [rad] of each predicted direction, unless it is ``withheld`` (``(N + 1,)``
+    bool, or None)."""
     r = b @ attitude  # r_i = Aᵀ b_i, (n, 3)
     cand = tdb.cell_stars[jax.vmap(lambda x: cell_of(x, tdb.grid))(r)]  # (n, K)
     cos = jnp.einsum("nkj,nj->nk", tdb.vectors[cand], r)
@@ -226,6 +154,8 @@ def _associate(tdb: TrackingDatabase, config: TrackingConfig, b, m, valid, attit
     inside &= valid[:, None]
     unique = jnp.sum(inside, axis=1) == 1
     nearest = jnp.take_along_axis(cand, jnp.argmax(jnp.where(inside, cos, -2.0), 1)[:, None], 1)
+    if withheld is not None:
+        unique &= ~withheld[nearest[:, 0]]
     return jnp.where(unique, nearest[:, 0], -1)
 
 
@@ -259,7 +189,7 @@ def _solve3(h, g):
     return adj @ g / det
 
 
-def _track_scene(tdb: TrackingDatabase, config: TrackingConfig, v, m, mask, prior, error):
+def _track_scene(tdb: TrackingDatabase, config: TrackingConfig, withheld, v, m, mask, prior, error):
     """One scene → (ids (n_max,), status, attitude (3, 3), false-match probability, k)."""
     n_max = mask.shape[0]
     valid = mask & jnp.all(jnp.isfinite(v), axis=-1)
@@ -277,7 +207,7 @@ def _track_scene(tdb: TrackingDatabase, config: TrackingConfig, v, m, mask, prio
     wide = jnp.where(usable, error, 0.0) + tight
     att, ids = a0, jnp.full(use.shape[0], -1, jnp.int32)
     for window, steps in ((wide, 2), (jnp.sqrt(wide * tight), 2), (tight, 4)):
-        ids = _associate(tdb, config, b, m, valid, att, window)
+        ids = _associate(tdb, config, withheld, b, m, valid, att, window)
         att = _refined(tdb, b, ids, att, steps)
     k = jnp.sum(ids >= 0)
     boresight_cell = cell_of(a0[2], tdb.grid)
@@ -308,8 +238,21 @@ def _track_scene(tdb: TrackingDatabase, config: TrackingConfig, v, m, mask, prio
 
 @jax.jit
 def _track_batch(tdb: TrackingDatabase, config: TrackingConfig, v, m, mask, prior, error):
+    withheld = None
+    if config.withhold_confusable:  # once per call, not per scene
+        radius = 2 * config.k_sigma * config.centroid_sigma_arcsec * ARCSEC
+        withheld = confusable_stars(
+            tdb.close_separations,
+            tdb.close_magnitudes,
+            tdb.magnitudes,
+            radius,
+            config.magnitude_tolerance,
+            xp=jnp,
+        )
     ids, status, att, prob, k = lax.map(
-        lambda x: _track_scene(tdb, config, *x), (v, m, mask, prior, error), batch_size=256
+        lambda x: _track_scene(tdb, config, withheld, *x),
+        (v, m, mask, prior, error),
+        batch_size=256,
     )
     return Track(ids, status, att, prob, k, jnp.zeros(status.shape, bool))
 
@@ -365,7 +308,9 @@ def track(
 
     Raises:
         ValueError: shapes that disagree, priors that are not rotations, a negative prior
-            error, or a window wider than the table's ``max_window``.
+            error, a window wider than the table's ``max_window``, or, with
+            ``withhold_confusable``, a confusion radius 2 k σ beyond the neighbour table's
+            ``pairs.CLOSE_RADIUS_DEG``.
     """
     # numpy or float64 jax arrays go to the compiled kernel as they are (``jnp.asarray`` in
     # Python costs more than a one-scene call's whole computation)
@@ -378,6 +323,11 @@ def track(
         raise ValueError(f"vectors {v.shape}, magnitudes {m.shape} and mask {mask.shape} disagree")
     b = mask.shape[0]
     tight = float(config.k_sigma * config.centroid_sigma_arcsec) * ARCSEC
+    if config.withhold_confusable and 2 * tight > math.radians(CLOSE_RADIUS_DEG):
+        raise ValueError(
+            f"withhold_confusable needs 2 k σ <= {CLOSE_RADIUS_DEG}° (the neighbour table's "
+            f"reach), got {math.degrees(2 * tight):.3g}°"
+        )
     prior, err = _checked_priors(
         prior_attitudes, prior_error_deg, b, tracking_database.max_window, tight
     )

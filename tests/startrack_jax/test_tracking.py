@@ -17,11 +17,20 @@ from startrack_jax import observe as ob
 from startrack_jax.attitude import attitude_error
 from startrack_jax.presets import thesis_setup
 from startrack_jax.sky_cells import cell_of, cube_cells
-from startrack_jax.starid import PyramidConfig, Status, identify, prepare_database
+from startrack_jax.starid import (
+    PyramidConfig,
+    Status,
+    build_database,
+    identify,
+    prepare_database,
+)
 from startrack_jax.starid import tracking as tr
+from startrack_jax.starid.config import ARCSEC
 from startrack_jax.starid.false_match import binomial_tail
 
 from .compile_count import compiles
+from .test_starid_acceptance import _tangent
+from .test_starid_reference import _working
 from .tracking_oracle import track_scene
 
 SIGMA = 100.0  # [″] centroid noise taken by the tracker (the Table 5.9 model's, V <= 6)
@@ -45,7 +54,8 @@ def _scenes(setup, n, seed):
     return ob.simulate(s.index, s.observation, jax.random.PRNGKey(seed), n)
 
 
-def test_tracker_equals_numpy_oracle(setup):
+@pytest.mark.parametrize("withhold", [False, True])
+def test_tracker_equals_numpy_oracle(setup, withhold):
     s, tdb = setup
     scenes, truth = _scenes(setup, 400, 3)
     rng = np.random.default_rng(0)
@@ -57,9 +67,12 @@ def test_tracker_equals_numpy_oracle(setup):
         _perturbed(rng, truth.attitudes, 1.0),
         _perturbed(rng, truth.attitudes, 0.05),
     )
-    cfg = tr.TrackingConfig(centroid_sigma_arcsec=SIGMA)
+    cfg = tr.TrackingConfig(centroid_sigma_arcsec=SIGMA, withhold_confusable=withhold)
     got = tr.track(tdb, scenes, prior, error, cfg)
     cat = np.asarray(s.database.vectors)
+    # the rule written out: a close neighbour within 2 k σ (no magnitude filter here)
+    near = np.asarray(s.database.close_separations) < 2 * 5.0 * SIGMA * ARCSEC
+    withheld = near.any(axis=1) if withhold else None
 
     def density_at(boresight):
         return float(tdb.cell_density[int(cell_of(jnp.asarray(boresight), tdb.grid))])
@@ -68,7 +81,7 @@ def test_tracker_equals_numpy_oracle(setup):
     for i in range(400):
         e = math.radians(error[i])
         ids, status, att, prob, k = track_scene(
-            v[i], None, cat, None, prior[i], e, SIGMA, density_at=density_at
+            v[i], None, cat, None, prior[i], e, SIGMA, density_at=density_at, withheld=withheld
         )
         assert int(got.status[i]) == status, i
         np.testing.assert_array_equal(np.asarray(got.ids[i]), ids, err_msg=str(i))
@@ -81,6 +94,33 @@ def test_tracker_equals_numpy_oracle(setup):
     status = np.asarray(got.status)
     assert np.mean(status[~even] == Status.IDENTIFIED) > 0.9  # the oracle saw real work
     assert np.any(status[even] == Status.REJECTED)  # wide windows: chance too likely
+    if withhold:  # the rule was exercised, and no withheld star is an id
+        ids = np.asarray(got.ids)
+        assert not withheld[ids[ids >= 0]].any()
+        plain = np.asarray(tr.track(tdb, scenes, prior, error, tr.TrackingConfig(SIGMA)).ids)
+        assert withheld[plain[plain >= 0]].any()
+
+
+def test_a_star_beside_a_catalogue_star_it_is_not_is_withheld():
+    """Catalogue: stars A–F and R. Seen: A–F and X, a star fainter than the identification
+    catalogue, 300″ from R (R itself not detected): X is the only star near its prediction, so
+    without the rule it is associated with R; with it R (a neighbour within 2 k σ = 1000″) is
+    never associated, and the scene is still identified from A–F."""
+    x = np.array([-5.0, 0.0, 6.0, -2.0, 3.0, -4.0, 2.0])  # A–F, R [deg]
+    y = np.array([0.0, 4.0, -1.0, -4.0, 5.0, 3.0, 3.0])
+    sky = _tangent(x, y)
+    faint = _tangent(np.array([2.0 + 300.0 / 3600]), np.array([3.0]))  # X
+    db = build_database(_working(sky), 25.457, neighbours=_working(np.concatenate([sky, faint])))
+    tdb = tr.prepare_tracking(db, 1.0)
+    seen = np.concatenate([sky[:6], faint])
+    scenes = ob.Scenes.from_arrays(seen[None], np.full((1, 7), 4.0), np.ones((1, 7), bool))
+    for rule, want_x in ((False, 6), (True, -1)):
+        cfg = tr.TrackingConfig(SIGMA, withhold_confusable=rule)
+        out = tr.track(tdb, scenes, np.eye(3), 0.05, cfg)
+        assert int(out.status[0]) == Status.IDENTIFIED
+        np.testing.assert_array_equal(np.asarray(out.ids[0]), [0, 1, 2, 3, 4, 5, want_x])
+    with pytest.raises(ValueError, match="withhold_confusable"):  # 2 k σ beyond the table
+        tr.track(tdb, scenes, np.eye(3), 0.05, tr.TrackingConfig(200.0, withhold_confusable=True))
 
 
 def test_cell_table_holds_every_star_within_the_window(setup):

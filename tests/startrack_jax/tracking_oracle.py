@@ -29,8 +29,10 @@ def track_scene(
     magnitude_tolerance=None,
     catalogue_magnitudes=None,
     density_at=None,
+    withheld=None,
 ):
-    """(ids, status, attitude, P, k) of one scene; ``density_at(boresight)`` gives ρ [sr⁻¹]."""
+    """(ids, status, attitude, P, k) of one scene; ``density_at(boresight)`` gives ρ [sr⁻¹];
+    ``withheld``: ``(N,)`` bool, catalogue stars never associated (None: none)."""
     v = np.asarray(vectors, np.float64)
     valid = np.all(np.isfinite(v), axis=1)
     if magnitude_tolerance is not None:
@@ -49,7 +51,11 @@ def track_scene(
         if magnitude_tolerance is not None:
             diff = np.abs(np.asarray(magnitudes)[use][:, None] - catalogue_magnitudes[None])
             inside &= ~(diff >= magnitude_tolerance)
-        ids = np.where(inside.sum(1) == 1, np.argmax(np.where(inside, cos, -2), 1), -1)
+        nearest = np.argmax(np.where(inside, cos, -2), 1)
+        unique = inside.sum(1) == 1
+        if withheld is not None:
+            unique &= ~withheld[nearest]
+        ids = np.where(unique, nearest, -1)
         if np.sum(ids >= 0) >= 2:
             att = estimate_attitude(b[ids >= 0], catalogue[ids[ids >= 0]])
     k = int(np.sum(ids >= 0))
