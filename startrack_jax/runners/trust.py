@@ -13,7 +13,7 @@ reach ``min_events`` count there). "Hostile scenes" are all but the thesis scene
 Table 5.9 configuration with and without acceptance at ``threshold``: success, strict (a wrong
 star) and gross rates. The identifier runs with the Table 5.9 switches plus the mirror test
 (``mirror_test``: a mirrored sky is reported as ``MIRROR_IMAGE``, so it is no answer), and
-``position_check`` if asked.
+``position_check`` and ``withhold_confusable`` if asked.
 
 Every scene depends on (seed, scene index) only (the random points too: ``fold_in`` per
 scene), so with ``checkpoint_dir`` each chunk of each scene set is a checksummed record
@@ -73,7 +73,8 @@ class FalseMatchCalibration:
         thesis scenes where each star has, with this probability, a false companion at a
         separation uniform in the interval [″], 0–2 mag fainter, without a colour.
     threshold: acceptance threshold of the before/after comparison.
-    position_check: identify with ``PyramidConfig.position_check`` (off in the thesis' v03).
+    position_check, withhold_confusable: identify with those ``PyramidConfig`` switches (off
+        in the thesis' v03).
     min_events: wrong answers a decade needs to count in the optimism factor.
     chunk: scenes per simulate/identify call (and per checkpoint record).
     checkpoint_dir: folder for the chunk records (resume / extend); "": none.
@@ -92,6 +93,7 @@ class FalseMatchCalibration:
     double_sep_arcsec: tuple[float, float] = (30.0, 600.0)
     threshold: float = 1e-3
     position_check: bool = False
+    withhold_confusable: bool = False
     min_events: int = 10
     chunk: int = 20_000
     checkpoint_dir: str = ""
@@ -121,21 +123,11 @@ def _rescaled(scenes: ob.Scenes, factor: float) -> ob.Scenes:
     z = np.where(np.abs(v[..., 2:]) > 0, v[..., 2:], 1.0)
     w = np.concatenate([v[..., :2] / z * factor, np.ones_like(z)], -1)
     w /= np.linalg.norm(w, axis=-1, keepdims=True)
-    return ob.Scenes(
-        np.where(np.asarray(scenes.mask)[..., None], w, v),
-        scenes.magnitudes,
-        scenes.colours,
-        scenes.mask,
-    )
+    return dataclasses.replace(scenes, vectors=np.where(np.asarray(scenes.mask)[..., None], w, v))
 
 
 def _mirrored(scenes: ob.Scenes) -> ob.Scenes:
-    return ob.Scenes(
-        np.asarray(scenes.vectors) * np.array([-1.0, 1.0, 1.0]),
-        scenes.magnitudes,
-        scenes.colours,
-        scenes.mask,
-    )
+    return dataclasses.replace(scenes, vectors=np.asarray(scenes.vectors) * [-1.0, 1.0, 1.0])
 
 
 def _with_close_doubles(
@@ -285,10 +277,13 @@ def run_false_match_calibration(
 
 
 def _base(p: FalseMatchCalibration) -> PyramidConfig:
-    """The identifier: the Table 5.9 switches (v03), the mirror test, the position check if
-    asked; no acceptance."""
+    """The identifier: the Table 5.9 switches (v03), the mirror test, the position check and
+    the confusable stars withheld if asked; no acceptance."""
     return dataclasses.replace(
-        PyramidConfig.v03(), mirror_test=True, position_check=p.position_check
+        PyramidConfig.v03(),
+        mirror_test=True,
+        position_check=p.position_check,
+        withhold_confusable=p.withhold_confusable,
     )
 
 
