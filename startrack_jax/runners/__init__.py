@@ -5,6 +5,7 @@ from . import (
     bound,
     catalogue,
     centroid_estimation,
+    independent_scenes,
     montecarlo,
     photometry,
     run_time,
@@ -35,6 +36,10 @@ RUNNERS = {
     "kvector_size_timing": (starid.KvectorSizeTiming, starid.run_kvector_size_timing),
     "feature_reductions": (starid.FeatureReductions, starid.run_feature_reductions),
     "identification_accuracy": (starid.IdentificationAccuracy, starid.run_identification_accuracy),
+    "independent_scenes": (
+        independent_scenes.IndependentScenes,
+        independent_scenes.run_independent_scenes,
+    ),
     "pyramid_monte_carlo": (montecarlo.PyramidMonteCarlo, montecarlo.run_pyramid_monte_carlo),
     "run_time_comparison": (run_time.RunTimeComparison, run_time.run_run_time_comparison),
     "column_bias_figure": (
