@@ -97,6 +97,42 @@ def pinhole_scenes(
     return scenes, rows, attitudes
 
 
+def score_chunk(
+    ids: np.ndarray,
+    status: np.ndarray,
+    attitudes: np.ndarray,
+    rows: np.ndarray,
+    truth: np.ndarray,
+    sky_vectors: np.ndarray,
+) -> tuple[dict[str, int], np.ndarray, np.ndarray]:
+    """Counts of one chunk (module docstring): ``identify``'s ids ``(B, n)``, status ``(B,)``
+    and attitudes ``(B, 3, 3)`` against the true rows ``(B, n)`` and attitudes.
+
+    Returns:
+        (counts: scenes, identified, stars (identified), wrong, strict (identified scenes with
+        a wrong star), gross (identified, error > 1°); the identified scenes' attitude errors
+        [deg]; each wrong star's separation from the catalogue star it was given [″]).
+    """
+    ok = status == Status.IDENTIFIED
+    got, want = ids[ok], rows[ok]
+    wrong = (got >= 0) & (got != want)
+    given, true = sky_vectors[got[wrong]], sky_vectors[want[wrong]]
+    sep = np.arctan2(np.linalg.norm(np.cross(given, true), axis=1), np.sum(given * true, 1))
+    error = np.zeros(0)
+    if ok.any():
+        turn = attitudes[ok] @ truth[ok].transpose(0, 2, 1)  # A_est A_trueᵀ
+        error = np.degrees(Rotation.from_matrix(turn).magnitude())
+    counts = dict(
+        scenes=len(status),
+        identified=int(ok.sum()),
+        stars=int((got >= 0).sum()),
+        wrong=int(wrong.sum()),
+        strict=int(wrong.any(axis=1).sum()),
+        gross=int((error > 1.0).sum()),
+    )
+    return counts, error, np.degrees(sep) * 3600
+
+
 @dataclass(frozen=True)
 class IndependentScenes:
     """Attributes:
@@ -136,7 +172,7 @@ def run_independent_scenes(p: IndependentScenes, seed: int) -> RunResult:
     setup = thesis_setup("magnitude", cfg, tolerance_arcsec=p.tolerance_arcsec)
     db = setup.database
     tot = dict.fromkeys(("scenes", "identified", "stars", "wrong", "strict", "gross"), 0)
-    worst_error_deg = 0.0
+    worst_error_deg = widest_swap = 0.0
     hist = np.zeros(len(HIST_EDGES_ARCSEC) - 1, np.int64)
     for start in range(0, p.n_scenes, p.chunk):
         n = min(p.chunk, p.n_scenes - start)
@@ -144,25 +180,18 @@ def run_independent_scenes(p: IndependentScenes, seed: int) -> RunResult:
             seed, start, n, db.vectors, db.magnitudes, p.fov_deg, p.sigma_arcsec, p.n_brightest
         )
         res = identify(setup.identifier_database, scenes, cfg)
-        ok = np.asarray(res.status) == Status.IDENTIFIED
-        ids = np.asarray(res.ids)[ok]
-        wrong = (ids >= 0) & (ids != rows[ok])
-        error = (
-            np.degrees(
-                Rotation.from_matrix(
-                    np.asarray(res.attitudes)[ok] @ truth[ok].transpose(0, 2, 1)
-                ).magnitude()
-            )
-            if ok.any()
-            else np.zeros(0)
+        counts, error, swaps = score_chunk(
+            np.asarray(res.ids),
+            np.asarray(res.status),
+            np.asarray(res.attitudes),
+            rows,
+            truth,
+            db.vectors,
         )
-        tot["scenes"] += n
-        tot["identified"] += int(ok.sum())
-        tot["stars"] += int((ids >= 0).sum())
-        tot["wrong"] += int(wrong.sum())
-        tot["strict"] += int(wrong.any(axis=1).sum())
-        tot["gross"] += int((error > 1.0).sum())
+        for k, v in counts.items():
+            tot[k] += v
         worst_error_deg = max(worst_error_deg, float(error.max(initial=0.0)))
+        widest_swap = max(widest_swap, float(swaps.max(initial=0.0)))
         hist += np.histogram(error * 3600, HIST_EDGES_ARCSEC)[0]
     s, ident = tot["scenes"], max(tot["identified"], 1)
     q = {
@@ -177,6 +206,7 @@ def run_independent_scenes(p: IndependentScenes, seed: int) -> RunResult:
         "gross misidentifications (attitude error > 1 deg)": float(tot["gross"]),
         "per-star wrong rate (per identified star)": tot["wrong"] / max(tot["stars"], 1),
         "largest attitude error of an identified scene [deg]": worst_error_deg,
+        "largest separation of a wrong star's identity from its true star [arcsec]": widest_swap,
     }
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.stairs(np.maximum(hist[1:], 0.5), HIST_EDGES_ARCSEC[1:], baseline=0.5)
@@ -192,4 +222,4 @@ def run_independent_scenes(p: IndependentScenes, seed: int) -> RunResult:
     return RunResult(q, {"counts": counts}, {"attitude_errors": fig})
 
 
-__all__ = ["IndependentScenes", "pinhole_scenes", "run_independent_scenes"]
+__all__ = ["IndependentScenes", "pinhole_scenes", "run_independent_scenes", "score_chunk"]

@@ -8,7 +8,8 @@ import math
 
 import numpy as np
 
-from startrack_jax.runners.independent_scenes import pinhole_scenes
+from startrack_jax.runners.independent_scenes import pinhole_scenes, score_chunk
+from startrack_jax.starid import Status
 
 FOV, SIGMA, N_BRIGHT = 25.457, 60.0, 10
 
@@ -64,3 +65,21 @@ def test_the_brightest_stars_of_the_field_with_the_stated_noise():
         np.einsum("sij,skj->sik", att, att), np.eye(3)[None].repeat(n, 0), atol=1e-12
     )
     assert np.all(np.linalg.det(att) > 0)
+
+
+def test_scoring_counts_wrong_stars_and_gross_answers():
+    """Three scenes scored by hand: right; one star given its neighbour 0.1° away and the
+    attitude 2° off about the boresight; not identified (its ids and attitude never read)."""
+    sky = np.array([[0.0, 0.0, 1.0], [math.sin(math.radians(0.1)), 0.0, 0.0], [0.0, 1.0, 0.0]])
+    sky[1, 2] = math.cos(math.radians(0.1))
+    truth = np.repeat(np.eye(3)[None], 3, axis=0)
+    rows = np.array([[0, 2, -1], [0, 2, -1], [0, 2, -1]])
+    ids = np.array([[0, 2, -1], [1, 2, -1], [5, 5, 5]])
+    c, s = math.cos(math.radians(2.0)), math.sin(math.radians(2.0))
+    off = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    attitudes = np.stack([np.eye(3), off, np.full((3, 3), np.nan)])
+    status = np.array([Status.IDENTIFIED, Status.IDENTIFIED, Status.NO_MATCH])
+    counts, error, swaps = score_chunk(ids, status, attitudes, rows, truth, sky)
+    assert counts == dict(scenes=3, identified=2, stars=4, wrong=1, strict=1, gross=1)
+    np.testing.assert_allclose(error, [0.0, 2.0], atol=1e-9)
+    np.testing.assert_allclose(swaps, [360.0], rtol=1e-9)
