@@ -32,12 +32,12 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-import matplotlib.pyplot as plt
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from startrack_jax import observe as ob
 from startrack_jax.montecarlo import HIST_EDGES_ARCSEC
+from startrack_jax.plots import plot_error_histogram
 from startrack_jax.presets import thesis_setup
 from startrack_jax.starid import PyramidConfig, Status, identify
 
@@ -208,18 +208,10 @@ def run_independent_scenes(p: IndependentScenes, seed: int) -> RunResult:
         "largest attitude error of an identified scene [deg]": worst_error_deg,
         "largest separation of a wrong star's identity from its true star [arcsec]": widest_swap,
     }
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.stairs(np.maximum(hist[1:], 0.5), HIST_EDGES_ARCSEC[1:], baseline=0.5)
-    ax.axvline(3600, color="r", ls="--", lw=1)
-    ax.set(
-        xscale="log",
-        yscale="log",
-        xlabel="attitude error (rotation angle) [arcsec]",
-        ylabel="identified scenes per bin",
-        title=f"independent scenes: σ = {p.sigma_arcsec:g}″, {p.n_brightest} brightest, {s}",
-    )
+    ax = plot_error_histogram(hist, HIST_EDGES_ARCSEC, marks_deg=(1,))
+    ax.set(title=f"independent scenes: σ = {p.sigma_arcsec:g}″, {p.n_brightest} brightest, {s}")
     counts = [dict(count=k, value=v) for k, v in tot.items()]
-    return RunResult(q, {"counts": counts}, {"attitude_errors": fig})
+    return RunResult(q, {"counts": counts}, {"attitude_errors": ax.figure})
 
 
 __all__ = ["IndependentScenes", "pinhole_scenes", "run_independent_scenes", "score_chunk"]

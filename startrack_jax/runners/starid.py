@@ -18,6 +18,7 @@ from startrack_jax.catalog import WorkingCatalog
 from startrack_jax.config import load_config, parse_params
 from startrack_jax.files import under
 from startrack_jax.montecarlo import HIST_EDGES_ARCSEC, run_monte_carlo
+from startrack_jax.plots import plot_error_histogram
 from startrack_jax.presets import thesis_setup
 from startrack_jax.scoring import score
 from startrack_jax.starid import (
@@ -392,16 +393,10 @@ def run_identification_accuracy(p: IdentificationAccuracy, seed: int) -> RunResu
         "other wrong stars": float(tot["misids"]),
         "of which stars not in the identification catalogue": float(tot["wrong_not_in_catalogue"]),
     }
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.stairs(np.maximum(hist[1:], 0.5), HIST_EDGES_ARCSEC[1:], baseline=0.5)
-    ax.axvline(3600, color="r", ls="--", lw=1)
-    ax.set(
-        xscale="log",
-        yscale="log",
-        xlabel="attitude error (Eq. 4.8) [arcsec]",
-        ylabel="identified scenes per bin",
-        title=f"σ = {p.sigma_arcsec:g}″ per axis, {p.n_brightest} brightest, {s} scenes",
-    )
+    ax = plot_error_histogram(hist, HIST_EDGES_ARCSEC, marks_deg=(1,))
+    ax.set(title=f"σ = {p.sigma_arcsec:g}″ per axis, {p.n_brightest} brightest, {s} scenes")
     return RunResult(
-        q, {"counts": [dict(count=k, value=v) for k, v in tot.items()]}, {"attitude_errors": fig}
+        q,
+        {"counts": [dict(count=k, value=v) for k, v in tot.items()]},
+        {"attitude_errors": ax.figure},
     )
