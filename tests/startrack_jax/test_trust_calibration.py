@@ -4,7 +4,7 @@ there the calibration without the position check found gross answers with P ≤ 
 wrong answers (attitude error > 1°) with P ≤ α stay, in every decade α, within the binomial
 bound of N α. The bound is the 1 − 1e-4 quantile per decade and set (24 checks: a P that
 keeps its promise fails one with probability ≤ 0.24 %); the identifier is the calibration's
-(v03, the mirror test, the position check; ``runners.trust``)."""
+(v03, the mirror test, the position check, the confusable stars withheld; ``runners.trust``)."""
 
 from __future__ import annotations
 
@@ -20,7 +20,9 @@ N = 50_000  # scenes per set: 1e5 in all
 
 @pytest.fixture(scope="module")
 def calibration():
-    params = trust.FalseMatchCalibration(position_check=True, more_false_star_rates=(2.0, 20.0))
+    params = trust.FalseMatchCalibration(
+        position_check=True, withhold_confusable=True, more_false_star_rates=(2.0, 20.0)
+    )
     base = trust._base(params)
     setup = thesis_setup("magnitude", base)
     return setup, base, trust._scene_sets(setup, params, 5)
