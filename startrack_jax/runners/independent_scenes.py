@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
@@ -171,7 +172,7 @@ def run_independent_scenes(p: IndependentScenes, seed: int) -> RunResult:
     )
     setup = thesis_setup("magnitude", cfg, tolerance_arcsec=p.tolerance_arcsec)
     db = setup.database
-    tot = dict.fromkeys(("scenes", "identified", "stars", "wrong", "strict", "gross"), 0)
+    tot: Counter[str] = Counter()
     worst_error_deg = widest_swap = 0.0
     hist = np.zeros(len(HIST_EDGES_ARCSEC) - 1, np.int64)
     for start in range(0, p.n_scenes, p.chunk):
@@ -188,8 +189,7 @@ def run_independent_scenes(p: IndependentScenes, seed: int) -> RunResult:
             truth,
             db.vectors,
         )
-        for k, v in counts.items():
-            tot[k] += v
+        tot.update(counts)
         worst_error_deg = max(worst_error_deg, float(error.max(initial=0.0)))
         widest_swap = max(widest_swap, float(swaps.max(initial=0.0)))
         hist += np.histogram(error * 3600, HIST_EDGES_ARCSEC)[0]

@@ -50,7 +50,7 @@ import numpy as np
 from jaxtyping import ArrayLike, Bool
 from scipy import stats
 
-from .config import ARCSEC, COLLINEAR, POSITION_FACTOR, PyramidConfig
+from .config import ARCSEC, COLLINEAR, POSITION_FACTOR, PyramidConfig, confusion_radius
 from .pairs import PairDatabase
 
 
@@ -77,11 +77,6 @@ def confusable_stars(
         gap = xp.abs(xp.asarray(close_magnitudes) - xp.asarray(magnitudes)[:, None])
         near &= ~(gap >= 2 * magnitude_tol)
     return xp.any(near, axis=1)
-
-
-def confusion_radius(delta: ArrayLike) -> ArrayLike:
-    """The Pyramid's confusion radius (``POSITION_FACTOR`` + 1) δθ [rad] (module docstring)."""
-    return (POSITION_FACTOR + 1) * delta
 
 
 def withheld_stars(database: PairDatabase, config: PyramidConfig) -> np.ndarray:
@@ -143,7 +138,6 @@ def near_prediction(
 __all__ = [
     "chance_identification_probability",
     "confusable_stars",
-    "confusion_radius",
     "near_prediction",
     "proper_match",
     "pyramid_false_match",

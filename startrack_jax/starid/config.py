@@ -33,6 +33,13 @@ K_PAIR = 1.9
 POSITION_FACTOR = 2.0
 
 
+def confusion_radius(delta: ArrayLike) -> ArrayLike:
+    """The Pyramid's confusion radius (``POSITION_FACTOR`` + 1) δθ, in δθ's unit
+    (``acceptance``'s confusable stars): the acceptance region reaches ``POSITION_FACTOR`` δθ
+    from an observed direction that may itself be δθ from the star it images."""
+    return (POSITION_FACTOR + 1) * delta
+
+
 class Status(IntEnum):
     """Outcome of identifying one scene (module docstring for the precise rules)."""
 
@@ -101,7 +108,7 @@ class PyramidConfig:
                 f"max_false_match must be None or in (0, 1], got {self.max_false_match!r}"
             )
         if self.withhold_confusable and (
-            (POSITION_FACTOR + 1) * self.tolerance_arcsec > CLOSE_RADIUS_DEG * 3600
+            confusion_radius(self.tolerance_arcsec) > CLOSE_RADIUS_DEG * 3600
         ):
             raise ValueError(
                 f"withhold_confusable reads neighbours within {CLOSE_RADIUS_DEG}°, so it "
@@ -200,6 +207,7 @@ __all__ = [
     "COLLINEAR",
     "K_PAIR",
     "POSITION_FACTOR",
+    "confusion_radius",
     "PyramidConfig",
     "Status",
     "Tolerances",

@@ -46,8 +46,8 @@ from jax import lax
 from jaxtyping import Array, Float, Int
 
 from ..attitude import wahba_svd
-from .acceptance import chance_identification_probability, confusable_stars, confusion_radius
-from .config import COLLINEAR, PyramidConfig, Status, Tolerances
+from .acceptance import chance_identification_probability, confusable_stars
+from .config import COLLINEAR, PyramidConfig, Status, Tolerances, confusion_radius
 from .device_database import DeviceDatabase, prepare_database
 from .false_match import binomial_tail
 from .pairs import PairDatabase

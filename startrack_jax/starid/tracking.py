@@ -99,6 +99,10 @@ class TrackingConfig(eqx.Module):
     magnitude_tolerance: float | None = eqx.field(static=True, default=None)
     withhold_confusable: bool = eqx.field(static=True, default=False)
 
+    def tight_window(self) -> Float[ArrayLike, ""]:
+        """w₃ = k σ [rad], the last pass's window (module docstring, step 2)."""
+        return self.k_sigma * self.centroid_sigma_arcsec * ARCSEC
+
     def __check_init__(self) -> None:
         for name in ("centroid_sigma_arcsec", "k_sigma", "max_false_match"):
             value = getattr(self, name)
@@ -203,7 +207,7 @@ def _track_scene(tdb: TrackingDatabase, config: TrackingConfig, withheld, v, m, 
     n = jnp.sum(valid)
     usable = jnp.all(jnp.isfinite(prior)) & jnp.isfinite(error) & (error >= 0)
     a0 = jnp.where(usable, prior, jnp.eye(3))
-    tight = config.k_sigma * config.centroid_sigma_arcsec * ARCSEC
+    tight = config.tight_window()
     wide = jnp.where(usable, error, 0.0) + tight
     att, ids = a0, jnp.full(use.shape[0], -1, jnp.int32)
     for window, steps in ((wide, 2), (jnp.sqrt(wide * tight), 2), (tight, 4)):
@@ -240,7 +244,7 @@ def _track_scene(tdb: TrackingDatabase, config: TrackingConfig, withheld, v, m, 
 def _track_batch(tdb: TrackingDatabase, config: TrackingConfig, v, m, mask, prior, error):
     withheld = None
     if config.withhold_confusable:  # once per call, not per scene
-        radius = 2 * config.k_sigma * config.centroid_sigma_arcsec * ARCSEC
+        radius = 2 * config.tight_window()
         withheld = confusable_stars(
             tdb.close_separations,
             tdb.close_magnitudes,
@@ -322,7 +326,7 @@ def track(
     if v.ndim != 3 or v.shape != mask.shape + (3,) or m.shape != mask.shape:
         raise ValueError(f"vectors {v.shape}, magnitudes {m.shape} and mask {mask.shape} disagree")
     b = mask.shape[0]
-    tight = float(config.k_sigma * config.centroid_sigma_arcsec) * ARCSEC
+    tight = float(config.tight_window())
     if config.withhold_confusable and 2 * tight > math.radians(CLOSE_RADIUS_DEG):
         raise ValueError(
             f"withhold_confusable needs 2 k σ <= {CLOSE_RADIUS_DEG}° (the neighbour table's "
